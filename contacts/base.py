@@ -84,9 +84,13 @@ class Contact:
         self._frame_id: int | None = None
 
     # ------------------------------------------------------------- kinematics
-    @property
-    def dim(self) -> int:
-        return len(self.rows)
+    #: number of constrained directions, len(rows) (a class attribute: read several times a step)
+    dim = 0
+
+    def __init_subclass__(cls, **kwargs):
+        super().__init_subclass__(**kwargs)
+        cls.dim = len(cls.rows)
+        cls._row_index = list(cls.rows)
 
     def bind(self, robot) -> "Contact":
         """Resolve the frame on ``robot`` (raises UnknownFrameError)."""
@@ -101,12 +105,12 @@ class Contact:
     def jacobian(self, robot) -> np.ndarray:
         """J_c of eq. (3) for this contact: rows of the frame's LOCAL 6×n Jacobian."""
         J = robot.frame_jacobian(self.frame_id(robot))
-        return J[list(self.rows)] if self.dim < 6 else J
+        return J[self._row_index] if self.dim < 6 else J
 
     def drift(self, robot) -> np.ndarray:
         """J̇_c q̇: the frame's classical acceleration at q̈ = 0, in the contact frame."""
         a = robot.frame_drift(self.frame_id(robot))
-        return a[list(self.rows)] if self.dim < 6 else a
+        return a[self._row_index] if self.dim < 6 else a
 
     # ------------------------------------------------------------- conditions
     def _half_sizes(self) -> tuple[float, float]:

@@ -46,19 +46,19 @@ class RunLog:
         if st.fallback:
             self.failures.append((float(t), st.message))
         active = {c.frame: c for c in beh.controller.contacts}
-        for name, frame in beh.tracked_contacts():
-            M = robot.frame_placement(frame)
-            r[f"{name}/pos"].append(M.translation.copy())
-            r[f"{name}/rot"].append(M.rotation.copy())
+        for name, frame, fid, keys in self._tracked(beh, robot):
+            M = robot.data.oMf[fid]
+            r[keys[0]].append(M.translation.copy())
+            r[keys[1]].append(M.rotation.copy())
             c = active.get(frame)
-            r[f"{name}/active"].append(c is not None)
-            r[f"{name}/activation"].append(c.activation if c is not None else 0.0)
+            r[keys[2]].append(c is not None)
+            r[keys[3]].append(c.activation if c is not None else 0.0)
             pred = np.zeros(6)
             if c is not None:
                 pred[list(c.rows)] = res.forces[c.name]
-            r[f"{name}/f_pred"].append(pred)
+            r[keys[4]].append(pred)
             # the plant reports the wrench ON the robot; the log uses the paper's sign
-            r[f"{name}/f_meas"].append(-plant.contact_wrench(frame, M))
+            r[keys[5]].append(-plant.contact_wrench(frame, M))
         for name, val in st.task_residuals.items():
             if name not in self.task_names:
                 self.task_names.append(name)
@@ -69,6 +69,16 @@ class RunLog:
                 r[f"res/{name}"].append(np.nan)
         for key, val in beh.extra_log(t).items():
             r[key].append(np.asarray(val, dtype=float))
+
+    def _tracked(self, beh, robot):
+        """(name, frame, frame id, log keys) of the tracked contacts, resolved once per list."""
+        tracked = tuple(beh.tracked_contacts())
+        if getattr(self, "_tracked_for", None) != tracked:
+            self._tracked_rows = [(name, frame, robot.frame_id(frame),
+                                   tuple(f"{name}/{k}" for k in ("pos", "rot", "active", "activation", "f_pred", "f_meas")))
+                                  for name, frame in tracked]
+            self._tracked_for = tracked
+        return self._tracked_rows
 
     def finish(self) -> None:
         n = len(self.rows["t"])

@@ -8,6 +8,7 @@ plant, pushes, logging and the outputs.
 
 from __future__ import annotations
 
+import gc
 import json
 import sys
 import time
@@ -87,6 +88,11 @@ class Runner:
         frame_every = max(1, int(round(1.0 / (cfg.video_fps * cfg.dt))))
         fell_at = None
         tau = None
+        # everything built so far lives for the whole run: out of the collector's way, so a
+        # full collection (tens of ms over PyBullet's and Pinocchio's objects) cannot land
+        # inside a control step
+        gc.collect()
+        gc.freeze()
         wall0 = time.perf_counter()
         next_report = 0.1
         for i in range(n_steps):
@@ -116,6 +122,7 @@ class Runner:
                       f"{elapsed:5.1f} s wall)", file=sys.stderr, flush=True)
                 next_report += 0.1
         wall = time.perf_counter() - wall0
+        gc.unfreeze()
         log.finish()
         self.log = log
         metrics = beh.metrics(log, fell=fell_at is not None, fell_at=fell_at, wall_time=wall)

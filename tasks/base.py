@@ -66,7 +66,13 @@ class Task:
 
 
 class MotionTask(Task):
-    """A task on a coordinate x of the robot; gives (J, J̇q̇, f*) at the current state."""
+    """A task on a coordinate x of the robot; gives (J, J̇q̇, f*) at the current state.
+
+    ``selection``: None, or a slice / index array over q̇ when J is those rows of the identity
+    (a joint-space task): the formulation then reads rows of M Sᵀ instead of multiplying.
+    """
+
+    selection = None
 
     def __init__(self, name: str, dim: int, *, kp=100.0, kd=None, **kwargs):
         super().__init__(name, dim, **kwargs)

@@ -12,6 +12,7 @@ class ComTask(MotionTask):
 
     def __init__(self, target=None, *, axes: str = "xyz", name: str = "com", **kwargs):
         self.axes = [("xyz").index(a) for a in axes]
+        self._all_axes = self.axes == [0, 1, 2]  # no row selection (a copy) per step
         super().__init__(name, len(self.axes), **kwargs)
         self.target = None if target is None else _vec("com target", target, 3)
 
@@ -26,10 +27,11 @@ class ComTask(MotionTask):
     def error(self, robot):
         if self.target is None:
             self.target = robot.com.copy()
-        return (self.target - robot.com)[self.axes]
+        e = self.target - robot.com
+        return e if self._all_axes else e[self.axes]
 
     def jacobian(self, robot):
-        return robot.Jcom[self.axes]
+        return robot.Jcom if self._all_axes else robot.Jcom[self.axes]
 
     def drift(self, robot):
-        return robot.com_drift[self.axes]
+        return robot.com_drift if self._all_axes else robot.com_drift[self.axes]

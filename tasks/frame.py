@@ -48,6 +48,19 @@ class _FrameTask(MotionTask):
             self.target = robot.frame_placement(self._frame(robot)).copy()
         return self.target
 
+    def compute(self, robot):
+        """(J, J̇q̇, f*) with one Jacobian and one acceleration query (world-aligned)."""
+        cls = type(self)
+        if cls.jacobian is not _FrameTask.jacobian or cls.drift is not _FrameTask.drift:
+            return super().compute(robot)  # a subclass with its own coordinate
+        fid = self._fid if self._fid is not None else self._frame(robot)
+        J = robot.frame_jacobian(fid, WORLD_ALIGNED)
+        a = robot.frame_drift(fid, WORLD_ALIGNED)
+        if self.dim != 6:
+            J = J[self._rows]
+            a = a[self._rows]
+        return J, a, self.desired_acceleration(robot, J)
+
     def jacobian(self, robot):
         return robot.frame_jacobian(self._frame(robot), WORLD_ALIGNED)[self._rows]
 

@@ -31,6 +31,13 @@ class PostureTask(MotionTask):
         self.joints = names
         self.idx_v = np.array(idx_v)
         self.idx_q = np.array(idx_q)
+        # contiguous joints (the default: every actuated joint) read as views, not copies
+        self._sel_v = _as_slice(self.idx_v)
+        self._sel_q = _as_slice(self.idx_q)
+        #: J is the rows ``selection`` of the identity: the QP reads M Sᵀ's rows directly
+        self.selection = self._sel_v
+        self._zero = np.zeros(len(names))
+        self._zero.setflags(write=False)
         self._J = np.zeros((len(names), robot.nv))
         self._J[np.arange(len(names)), self.idx_v] = 1.0
         q = robot.q_reference() if target is None and "half_sitting" in robot.reference_postures else target
@@ -43,13 +50,24 @@ class PostureTask(MotionTask):
     def error(self, robot):
         if self.target is None:
             self.target = robot.q[self.idx_q].copy()
-        return self.target - robot.q[self.idx_q]
+        return self.target - robot.q[self._sel_q]
 
     def velocity(self, robot):
-        return robot.v[self.idx_v]
+        return robot.v[self._sel_v]
 
     def jacobian(self, robot):
         return self._J
 
     def drift(self, robot):
-        return np.zeros(self.dim)
+        return self._zero
+
+    def desired_acceleration(self, robot, J=None) -> np.ndarray:
+        """f* = q̈_ref + K_d (q̇_ref − q̇) + K_p (q_ref − q) on the task's joints."""
+        return self.acc_ref + self.kd * (self.vel_ref - robot.v[self._sel_v]) + self.kp * self.error(robot)
+
+
+def _as_slice(idx: np.ndarray):
+    """``slice`` equal to the index array ``idx`` when it is a contiguous increasing run."""
+    if len(idx) and np.array_equal(idx, np.arange(idx[0], idx[0] + len(idx))):
+        return slice(int(idx[0]), int(idx[0]) + len(idx))
+    return idx

@@ -331,3 +331,32 @@ def test_drifts_match_finite_differences(talos):
         vel = talos.frame_jacobian("left_sole_link", LOCAL) @ v
         fd_line[:3] += np.cross(vel[3:], vel[:3])
         assert rel_err(c.drift(talos), fd_line[[0, 1, 2, 3, 5]]) < 1e-6
+
+
+@pytest.mark.parametrize("joints", ["all", "subset"])
+def test_task_rows_are_J_M_St_in_task_order(talos, joints):
+    """build_problem's stacked rows Y = J M Sᵀ and r = f* − J̇q̇ − J q̈₀ for every motion task, in
+    task order, whatever mix of frame and joint-space tasks: joint-space tasks (J = rows of I)
+    take rows of M Sᵀ directly, which must equal the product with their Jacobian; a posture
+    task placed between frame tasks and on non-contiguous joints included."""
+    from tasks import ComTask, FrameOrientationTask, PostureTask
+    from wbc.formulation import build_problem
+
+    rng = np.random.default_rng(7)
+    q, v = random_state(talos, rng, speed=0.5)
+    talos.update(q, v)
+    names = list(talos.actuated_joint_names)
+    sub = names if joints == "all" else names[::3]
+    posture = PostureTask(talos, talos.q_reference(), joints=sub, kp=5.0)
+    tasks = [ComTask(talos.com + 0.01, kp=30.0), posture,
+             FrameOrientationTask("torso_2_link", np.eye(3), kp=10.0)]
+    contacts = [c.bind(talos) for c in _contacts(talos, "double")]
+    prob = build_problem(talos, contacts, tasks)
+    S = talos.S
+    MS = prob.cd.M @ S.T
+    for rows, task in zip(prob.tasks, tasks):
+        J, drift, f_star = task.compute(talos)
+        assert rel_err(rows.Y, J @ MS) < 1e-12
+        assert rel_err(rows.r, f_star - drift - J @ prob.cd.qdd0) < 1e-12
+    assert rel_err(prob.Y_motion, np.vstack([r.Y for r in prob.tasks])) == 0.0
+    assert prob.motion_offsets == [0, 3, 3 + len(sub)]

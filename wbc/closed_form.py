@@ -265,9 +265,9 @@ class ClosedFormController(Controller):
             rhs = np.empty((m + 1, k))
             rhs[:m] = B
             s = rhs[m]
-            np.matmul(prob.MS.T, self.robot.nle, out=s)
+            s[:] = prob.SMnle
         else:
-            s = prob.MS.T @ self.robot.nle if total else None
+            s = prob.SMnle.copy() if total else None  # LAPACK may overwrite it
             rhs = B if m else (None if s is None else s[None, :])
         if rhs is None:
             Wchol = _cholesky(Wr)

@@ -27,27 +27,48 @@ from .exceptions import SingularContactError, SingularTaskError, check_vector
 CONTACT_RANK_TOL = 1e-9
 
 
-@dataclass
 class ContactDynamics:
     """Quantities of eq. (4)–(12) at one state, for one ordered set of contacts.
 
-    Attributes: ``Jc`` (m_c×n), ``Jc_drift`` (J̇_c q̇), ``Ainv``, ``Lambda_c`` (5), ``Jcbar_T``
-    (8, J̄_cᵀ = Λ_c J_c A⁻¹, m_c×n), ``mu_c`` (6), ``p_c`` (7), ``M`` = A⁻¹(I − P_c), ``qdd0``
-    the bias acceleration, and ``contacts`` (their order fixes the stacking of f_c).
+    Attributes: ``Jc`` (m_c×n), ``Jc_drift`` (J̇_c q̇), ``Ainv``, ``Jcbar_T`` (8, J̄_cᵀ = Λ_c J_c
+    A⁻¹, m_c×n), ``f_bias`` = μ_c + p_c (6)–(7), ``M`` = A⁻¹(I − P_c), ``qdd0`` the bias
+    acceleration, ``Mnle`` = M (b + g), ``U`` the upper Cholesky factor of Λ_c⁻¹ = UᵀU, and
+    ``contacts`` (their order fixes the stacking of f_c). ``Lambda_c`` (5), ``mu_c`` (6),
+    ``p_c`` (7), ``P_c`` (11) and ``h_c`` (12) are computed from these when read.
     """
 
-    Jc: np.ndarray
-    Jc_drift: np.ndarray
-    Ainv: np.ndarray
-    Lambda_c: np.ndarray
-    Jcbar_T: np.ndarray
-    mu_c: np.ndarray
-    p_c: np.ndarray
-    M: np.ndarray
-    qdd0: np.ndarray
-    contacts: tuple
-    b: np.ndarray
-    g: np.ndarray
+    __slots__ = ("Jc", "Jc_drift", "Ainv", "U", "Jcbar_T", "f_bias", "M", "qdd0", "Mnle", "contacts", "nle", "g", "_Lc")
+
+    def __init__(self, Jc, Jc_drift, Ainv, U, Jcbar_T, f_bias, M, qdd0, Mnle, contacts, nle, g):
+        self.Jc, self.Jc_drift, self.Ainv, self.U = Jc, Jc_drift, Ainv, U
+        self.Jcbar_T, self.f_bias, self.M, self.qdd0, self.Mnle = Jcbar_T, f_bias, M, qdd0, Mnle
+        self.contacts, self.nle, self.g = contacts, nle, g
+        self._Lc = None
+
+    @property
+    def Lambda_c(self) -> np.ndarray:
+        """Λ_c = (J_c A⁻¹ J_cᵀ)⁻¹, eq. (5)."""
+        if self._Lc is None:
+            if self.n_contact:
+                Ui = _dtrtri(self.U, lower=0)[0]
+                self._Lc = Ui @ Ui.T
+            else:
+                self._Lc = np.zeros((0, 0))
+        return self._Lc
+
+    @property
+    def b(self) -> np.ndarray:
+        return self.nle - self.g
+
+    @property
+    def p_c(self) -> np.ndarray:
+        """p_c = J̄_cᵀ g, eq. (7)."""
+        return self.Jcbar_T @ self.g
+
+    @property
+    def mu_c(self) -> np.ndarray:
+        """μ_c = J̄_cᵀ b − Λ_c J̇_c q̇, eq. (6)."""
+        return self.f_bias - self.p_c
 
     @property
     def P_c(self) -> np.ndarray:
@@ -57,7 +78,7 @@ class ContactDynamics:
     @property
     def h_c(self) -> np.ndarray:
         """h_c = −J_cᵀ (μ_c + p_c), eq. (12)."""
-        return -self.Jc.T @ (self.mu_c + self.p_c)
+        return -self.Jc.T @ self.f_bias
 
     @property
     def n_contact(self) -> int:
@@ -65,7 +86,7 @@ class ContactDynamics:
 
     def contact_force(self, Gamma: np.ndarray) -> np.ndarray:
         """f_c = J̄_cᵀ Γ − μ_c − p_c, eq. (9) (Γ the full n-vector)."""
-        return self.Jcbar_T @ Gamma - self.mu_c - self.p_c
+        return self.Jcbar_T @ Gamma - self.f_bias
 
     def acceleration(self, Gamma: np.ndarray) -> np.ndarray:
         """q̈ from the constrained equation of motion (10)."""
@@ -75,38 +96,61 @@ class ContactDynamics:
 def contact_dynamics(robot, contacts=()) -> ContactDynamics:
     """Eq. (4)–(12) at the robot's current state (call ``robot.update(q, v)`` first).
 
+    With Λ_c⁻¹ = J_c A⁻¹ J_cᵀ = UᵀU (Cholesky) and X = U⁻ᵀ J_c A⁻¹, z = U⁻ᵀ J̇_c q̇:
+
+        J̄_cᵀ = Λ_c J_c A⁻¹ = U⁻¹ X,    M = A⁻¹ − A⁻¹J_cᵀΛ_cJ_cA⁻¹ = A⁻¹ − XᵀX,
+        μ_c + p_c = J̄_cᵀ(b + g) − Λ_c J̇_c q̇ = U⁻¹ (X (b + g) − z),
+        q̈₀ = −A⁻¹(b + g) + (J_cA⁻¹)ᵀ(μ_c + p_c) = −M (b + g) − Xᵀ z,
+
+    (Λ_c itself is formed only when read).
+
     Raises :class:`SingularContactError` when J_c A⁻¹ J_cᵀ is singular (Λ_c of (5) does not
     exist), naming the contacts.
     """
     contacts = tuple(contacts)
     Ainv = robot.Ainv
+    nle = robot.nle
     n = robot.nv
     if not contacts:
         empty = np.zeros((0, n))
-        qdd0 = -Ainv @ robot.nle
-        return ContactDynamics(empty, np.zeros(0), Ainv, np.zeros((0, 0)), empty, np.zeros(0), np.zeros(0), Ainv.copy(), qdd0, contacts, robot.b, robot.g)
-    Jc = np.vstack([c.jacobian(robot) for c in contacts])
-    drift = np.concatenate([c.drift(robot) for c in contacts])
+        Mnle = Ainv @ nle
+        return ContactDynamics(empty, np.zeros(0), Ainv, np.zeros((0, 0)), empty, np.zeros(0), Ainv.copy(), -Mnle,
+                               Mnle, contacts, nle, robot.g)
+    if len(contacts) == 1:
+        Jc = contacts[0].jacobian(robot)
+        drift = contacts[0].drift(robot)
+    else:
+        Jc = np.concatenate([c.jacobian(robot) for c in contacts])
+        drift = np.concatenate([c.drift(robot) for c in contacts])
+    m = Jc.shape[0]
     JcAinv = Jc @ Ainv
     Lc_inv = JcAinv @ Jc.T
-    # Cholesky Λ_c⁻¹ = UᵀU by LAPACK directly, Λ_c = U⁻¹U⁻ᵀ: the factorisation of scipy's
-    # cho_factor without its per-call overhead (≈ 50 µs per call on a 12 × 12 system).
-    U, info = _dpotrf(Lc_inv, lower=0, clean=1, overwrite_a=0)
-    piv = U.diagonal()  # a Cholesky factor's diagonal is positive
-    if info != 0 or piv.min() ** 2 < CONTACT_RANK_TOL * piv.max() ** 2:
+    # Cholesky Λ_c⁻¹ = UᵀU by LAPACK directly: scipy's cho_factor costs ≈ 50 µs more per call
+    U, info = _dpotrf(Lc_inv, lower=0, clean=1, overwrite_a=1)
+    piv = U.diagonal().tolist()  # a Cholesky factor's diagonal is positive
+    if info != 0 or min(piv) ** 2 < CONTACT_RANK_TOL * max(piv) ** 2:
         rank = np.linalg.matrix_rank(Jc)
         names = ", ".join(f"{c.name} ({c.kind})" for c in contacts)
         raise SingularContactError(
-            f"contact Jacobian is rank-deficient (rank {rank} < {Jc.shape[0]} rows): Λ_c does not exist for [{names}]"
+            f"contact Jacobian is rank-deficient (rank {rank} < {m} rows): Λ_c does not exist for [{names}]"
         ) from None
+    # U⁻¹ (m × m) and products, not LAPACK's triangular solves: OpenBLAS may thread dtrsm
+    # even at this size, which costs milliseconds on a loaded machine
     Ui = _dtrtri(U, lower=0)[0]
-    Lc = Ui @ Ui.T  # eq. (5)
-    Jcbar_T = Lc @ JcAinv  # Λ_c J_c A⁻¹, eq. (8)
-    mu_c = Jcbar_T @ robot.b - Lc @ drift  # eq. (6)
-    p_c = Jcbar_T @ robot.g  # eq. (7)
-    M = Ainv - JcAinv.T @ Jcbar_T
-    qdd0 = -Ainv @ robot.nle + JcAinv.T @ (mu_c + p_c)
-    return ContactDynamics(Jc, drift, Ainv, Lc, Jcbar_T, mu_c, p_c, M, qdd0, contacts, robot.b, robot.g)
+    UiT = Ui.T
+    X = UiT @ JcAinv
+    z = UiT @ drift
+    w = X @ nle
+    w -= z
+    Jcbar_T = Ui @ X  # eq. (8)
+    f_bias = Ui @ w  # μ_c + p_c, eq. (6)–(7)
+    M = X.T @ X
+    np.subtract(Ainv, M, out=M)
+    Mnle = M @ nle
+    qdd0 = X.T @ z
+    np.negative(qdd0, out=qdd0)
+    qdd0 -= Mnle
+    return ContactDynamics(Jc, drift, Ainv, U, Jcbar_T, f_bias, M, qdd0, Mnle, contacts, nle, robot.g)
 
 
 def constrained_dynamics(robot, q, v, tau_k, contacts=()) -> tuple[np.ndarray, np.ndarray]:

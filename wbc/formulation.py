@@ -54,12 +54,17 @@ class TorqueProblem:
     W: np.ndarray  # S M Sᵀ (k×k)
     F_tau: np.ndarray  # J̄_cᵀ Sᵀ (m_c×k)
     f0: np.ndarray  # −μ_c − p_c
+    SMnle: np.ndarray  # S M (b + g): the linear term of the total energy (M is symmetric)
     tasks: list[TaskRows] = field(default_factory=list)
     C: np.ndarray | None = None  # contact conditions on f: C f ≤ d
     d: np.ndarray | None = None
     # the motion tasks' rows stacked in task order (their TaskRows.Y / .r are views of these)
     Y_motion: np.ndarray | None = None
     r_motion: np.ndarray | None = None
+    # first row of each task in Y_motion when every task is a motion task, else None
+    motion_offsets: list | None = None
+    # per contact, the constants of its exact margins (see _margin_constants)
+    margin_constants: list = field(default_factory=list)
 
     def acceleration(self, tau):
         return self.MS @ tau + self.cd.qdd0
@@ -75,41 +80,68 @@ def build_problem(robot, contacts, tasks) -> TorqueProblem:
     MS = cd.M[:, act]
     W = MS[act]
     F_tau = cd.Jcbar_T[:, act]
-    f0 = -cd.mu_c - cd.p_c
-    prob = TorqueProblem(cd, MS, W, F_tau, f0)
-    # motion tasks stacked: one product for all their Y = J M Sᵀ and one for J q̈₀ (each
-    # task's rows are views of the stacked arrays)
-    motion = []
-    for task in tasks:
-        if not task.is_force_task:
-            motion.append(task.compute(robot))
-    if motion:
-        if len(motion) == 1:
-            J_all, drift_all, fs_all = motion[0]
+    f0 = -cd.f_bias
+    prob = TorqueProblem(cd, MS, W, F_tau, f0, cd.Mnle[act])
+    # motion tasks stacked (each task's rows are views of the stacked arrays): one product
+    # for all their Y = J M Sᵀ and J q̈₀, except joint-space tasks (J = rows of I), whose Y
+    # are rows of M Sᵀ
+    motion = [task.compute(robot) if not task.is_force_task else None for task in tasks]
+    mtasks = [t for t, m in zip(tasks, motion) if m is not None]
+    if mtasks:
+        mrows = [m for m in motion if m is not None]
+        sizes = [len(m[2]) for m in mrows]
+        sel = [getattr(t, "selection", None) for t in mtasks]
+        if len(mrows) == 1 and sel[0] is None:
+            J_all, drift_all, fs_all = mrows[0]
+            Y_all = J_all @ MS
+            r_all = fs_all - drift_all - J_all @ cd.qdd0
         else:
-            J_all = np.concatenate([m[0] for m in motion])
-            drift_all = np.concatenate([m[1] for m in motion])
-            fs_all = np.concatenate([m[2] for m in motion])
-        Y_all = J_all @ MS
-        r_all = fs_all - drift_all - J_all @ cd.qdd0
+            n_rows = sum(sizes)
+            Y_all = np.empty((n_rows, MS.shape[1]))
+            r_all = np.concatenate([m[2] for m in mrows])
+            qdd0 = cd.qdd0
+            i = j = 0
+            while j < len(mrows):  # runs of consecutive non-selection tasks: one product each
+                if sel[j] is not None:
+                    m = sizes[j]
+                    Y_all[i : i + m] = MS[sel[j]]
+                    r_all[i : i + m] -= qdd0[sel[j]]
+                    i += m
+                    j += 1
+                    continue
+                j1 = j
+                while j1 < len(mrows) and sel[j1] is None:
+                    j1 += 1
+                block = mrows[j:j1]
+                J_run = block[0][0] if len(block) == 1 else np.concatenate([b[0] for b in block])
+                d_run = block[0][1] if len(block) == 1 else np.concatenate([b[1] for b in block])
+                m = J_run.shape[0]
+                np.matmul(J_run, MS, out=Y_all[i : i + m])
+                r_all[i : i + m] -= d_run + J_run @ qdd0
+                i += m
+                j = j1
         prob.Y_motion, prob.r_motion = Y_all, r_all
+        if len(mtasks) == len(tasks):
+            offsets = [0]
+            for m in sizes[:-1]:
+                offsets.append(offsets[-1] + m)
+            prob.motion_offsets = offsets
     i = j = 0
-    for task in tasks:
-        if task.is_force_task:
+    for task, mt in zip(tasks, motion):
+        if mt is None:
             G, target = task.rows(robot, cd.contacts)
             prob.tasks.append(TaskRows(task, G @ F_tau, target - G @ f0, G=G, target=target))
         else:
-            J, drift, f_star = motion[j]
+            J, drift, f_star = mt
             m = len(f_star)
-            prob.tasks.append(TaskRows(task, Y_all[i : i + m], r_all[i : i + m], J=J, drift=drift, f_star=f_star))
+            prob.tasks.append(TaskRows(task, Y_all[i : i + m], r_all[i : i + m], J, drift, f_star))
             i += m
-            j += 1
     if contacts:
-        prob.C, prob.d = contact_inequalities(cd.contacts)
+        prob.C, prob.d = contact_inequalities(cd.contacts, prob.margin_constants)
     return prob
 
 
-_BLOCKS: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()  # contact -> [snapshot, C_i, d_i(1), serial]
+_BLOCKS: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()  # contact -> [snapshot, C_i, d_i(1), serial, margin consts]
 _STACKS: dict = {}  # tuple of block serials -> (C, d(1), row splits)
 _SERIAL = [0]
 
@@ -139,20 +171,36 @@ def _contact_block(c):
     Ci = np.array(Ci, dtype=float)
     Ci.setflags(write=False)
     _SERIAL[0] += 1
-    entry = [dict(attrs), Ci, np.array(di, dtype=float), _SERIAL[0]]
+    entry = [dict(attrs), Ci, np.array(di, dtype=float), _SERIAL[0], _margin_constants(c)]
     _BLOCKS[c] = entry
     return entry
 
 
-def contact_inequalities(contacts) -> tuple[np.ndarray, np.ndarray]:
+def _margin_constants(c):
+    """(half length, half width, torsion coefficient) for :func:`wbc.result.contact_margins`,
+    or None when the contact's margins are not the generic unilateral ones."""
+    from contacts.base import Contact
+
+    if not c.unilateral or type(c).margins is not Contact.margins or type(c).normal_bounds is not Contact.normal_bounds:
+        return None
+    hx, hy = c._half_sizes()
+    return hx, hy, c._torsion()
+
+
+def contact_inequalities(contacts, margin_constants: list | None = None) -> tuple[np.ndarray, np.ndarray]:
     """``stack_inequalities(contacts)``, cached: C depends only on the contacts' parameters, and
     ``d`` is linear in each contact's clamped ``activation`` (it scales f_min, f_max and the grip
     bounds, every other bound is 0), so ``d = a_i d_i(1)`` per block is all a step recomputes.
-    A contact's block is rebuilt when any of its attributes but ``activation`` changed."""
+    A contact's block is rebuilt when any of its attributes but ``activation`` changed.
+    ``margin_constants``: a list to which each contact's :func:`_margin_constants` is appended."""
     try:
         blocks = [_contact_block(c) for c in contacts]
     except (TypeError, ValueError):  # not weak-referenceable, or an array attribute: no caching
+        if margin_constants is not None:
+            margin_constants.extend(_margin_constants(c) for c in contacts)
         return stack_inequalities(contacts)
+    if margin_constants is not None:
+        margin_constants.extend(b[4] for b in blocks)
     key = tuple(b[3] for b in blocks)
     entry = _STACKS.get(key)
     if entry is None:

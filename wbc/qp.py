@@ -148,8 +148,8 @@ class QPController(Controller):
         self._failures = 0
         self._qp_time = 0.0
         self._wcache: dict = {}
-        self._H0 = None
-        self._trace_H0 = 0.0
+        self._W = None
+        self._trace_W = 0.0
 
     def _backend(self, key):
         b = self._backends.get(key)
@@ -220,7 +220,7 @@ class QPController(Controller):
         W = prob.W
         Wr = np.array(W, order="F")  # LAPACK's order: no copy inside dpotrf
         Wr.ravel(order="K")[:: k + 1] += self.regularization * W.trace() / k  # the diagonal
-        rhs = prob.MS.T @ self.robot.nle
+        rhs = prob.SMnle.copy()
         U, info = _dpotrf(Wr, lower=0, clean=0, overwrite_a=1)
         if info != 0:
             Wr = W + (self.regularization * W.trace() / k) * np.eye(k)
@@ -264,27 +264,28 @@ class QPController(Controller):
             u = np.minimum(u, INF)
         return C, u
 
-    def _objective(self, H0, g0, Y, r, w, tau_b):
-        """(H, g) of one level: the η-energy (H0, g0) + Σ w ‖Y τ − r‖² (rows Y, r, weights w;
-        Y None for none) + ½ρ‖τ − τ_b‖², scaled to a unit mean curvature."""
-        k = H0.shape[0]
+    def _objective(self, W, g0, Y, r, w, tau_b):
+        """(H, g) of one level, divided by η (the scaling below removes any common factor):
+        the energy (W, g0) + Σ (w/η) ‖Y τ − r‖² (rows Y, r, weights already divided by η; Y
+        None for none) + ½(ρ/η)‖τ − τ_b‖², scaled to a unit mean curvature."""
+        k = W.shape[0]
         if Y is not None:
             Yw = Y.T * w
             H = Yw @ Y
-            H += H0
+            H += W
             g = Yw @ r
             np.subtract(g0, g, out=g)
         else:
-            H = H0.copy()
+            H = np.array(W)
             g = g0.copy()
         tr = H.trace()
         if self.regularization_scale == "level":
             rho = self.regularization * tr / k
             g -= rho * tau_b
         else:
-            # ρ = ε tr(ηW)/k: H0 + ρI = η W_ε and (η W_ε) τ_b = η S M (b + g) = −g0 exactly,
-            # so the centring on τ_b is already in g0 (no τ_b needed)
-            rho = self.regularization * (self._trace_H0 if H0 is self._H0 else H0.trace()) / k
+            # ρ/η = ε tr(W)/k: W + (ρ/η)I = W_ε and W_ε τ_b = S M (b + g) = −g0 exactly, so the
+            # centring on τ_b is already in g0 (no τ_b needed)
+            rho = self.regularization * (self._trace_W if W is self._W else W.trace()) / k
         H.reshape(-1)[:: k + 1] += rho  # the diagonal (H is C-contiguous: a view)
         s = k / (tr + k * rho)
         H *= s
@@ -296,13 +297,14 @@ class QPController(Controller):
         list is exactly the motion tasks in order), or (None, None, None)."""
         if not rows_list:
             return None, None, None
+        eta = self.energy_weight
         if weight is None:
-            key = tuple([(rows.task.weight, len(rows.r)) for rows in rows_list])
+            key = (eta, *[(rows.task.weight, len(rows.r)) for rows in rows_list])
         else:
-            key = tuple([(weight, len(rows.r)) for rows in rows_list])
+            key = (eta, *[(weight, len(rows.r)) for rows in rows_list])
         w = self._wcache.get(key)
-        if w is None:
-            w = np.concatenate([np.full(m, wt) for wt, m in key])
+        if w is None:  # the weights relative to the energy's: the objective is divided by η
+            w = np.concatenate([np.full(m, wt / eta) for wt, m in key[1:]])
             w.setflags(write=False)
             if len(self._wcache) > 64:
                 self._wcache.clear()
@@ -316,18 +318,16 @@ class QPController(Controller):
 
     def _solve_levels(self, prob, C, u, status: ControlStatus):
         k = self.robot.k
-        eta = self.energy_weight
-        H0 = prob.W * eta
-        self._H0 = H0
-        self._trace_H0 = H0.trace()
+        H0 = prob.W  # the energy's curvature; every level's objective is divided by η
+        self._W = H0
+        self._trace_W = H0.trace()
         if self.regularization_scale == "level" or self.energy != "total":
             tau_b = self.rest_torque(prob)
             g0 = prob.W @ tau_b
-            g0 *= -eta
-        else:  # −η S M (b + g) = −η W_ε τ_b: the energy's linear term, without solving for τ_b
+            np.negative(g0, out=g0)
+        else:  # −S M (b + g) = −W_ε τ_b: the energy's linear term, without solving for τ_b
             tau_b = None
-            g0 = prob.MS.T @ self.robot.nle
-            g0 *= -eta
+            g0 = -prob.SMnle
         self._tau_b = tau_b
         lim = self.torque_limits
         lb, ub = (None, None) if lim is None else (-lim, lim)
@@ -438,12 +438,11 @@ class QPController(Controller):
             C, u = self._inequalities(prob)
         lim = self.torque_limits
         lb, ub = (None, None) if lim is None else (-lim, lim)
-        eta = self.energy_weight
         if self.regularization_scale == "level" or self.energy != "total":
-            g0 = -eta * (prob.W @ tau_b)
+            g0 = -(prob.W @ tau_b)
         else:
-            g0 = -eta * (prob.MS.T @ self.robot.nle)  # = −η W_ε τ_b, see _objective
-        H, g = self._objective(eta * prob.W, g0, None, None, None, tau_b)
+            g0 = -prob.SMnle  # = −W_ε τ_b, see _objective
+        H, g = self._objective(prob.W, g0, None, None, None, tau_b)
         sol = self._call(("safe",), H, g, np.zeros((0, k)), np.zeros(0), C, u, lb, ub)
         if sol.ok:
             return sol.x

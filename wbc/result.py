@@ -67,13 +67,18 @@ def report(result_tau, prob, contacts, status: ControlStatus) -> ControlResult:
 _PLANE_COMPONENTS = ("Fx", "Fy", "Fz", "Mx", "My", "Mz")
 
 
-def contact_margins(c, f: np.ndarray) -> dict:
+def contact_margins(c, f: np.ndarray, consts=None) -> dict:
     """``c.margins(f)`` (Contact.margins, exact conditions of Fig. 2) without its per-call
-    conversion and shape check, on Python floats: the same formulas in the same order."""
-    from contacts.base import Contact
+    conversion and shape check, on Python floats: the same formulas in the same order.
+    ``consts``: (half length, half width, torsion coefficient) of the contact when known
+    (:func:`wbc.formulation._margin_constants`; None: computed, or ``c.margins`` used)."""
+    if consts is None:
+        from .formulation import _margin_constants
 
-    if not c.unilateral or type(c).margins is not Contact.margins:
-        return c.margins(f)
+        consts = _margin_constants(c)
+        if consts is None:
+            return c.margins(f)
+    hx, hy, mt = consts
     names = c.component_names
     if names == _PLANE_COMPONENTS:
         fx, fy, fz, mx, my, mz = f.tolist()
@@ -83,23 +88,25 @@ def contact_margins(c, f: np.ndarray) -> dict:
         fx, fy, fz = comp["Fx"], comp["Fy"], comp["Fz"]
     n = -fz
     ft = math.hypot(fx, fy)
+    a = c.activation
+    f_min = c.f_min if a == 1.0 else min(max(a, 0.0), 1.0) * c.f_min  # normal_bounds()[0]
+    mu = c.mu
     out = {
-        "normal": n - c.normal_bounds()[0],
-        "friction": c.mu * n - ft,
-        "friction_use": ft / (c.mu * n) if n > 0 else math.inf,
+        "normal": n - f_min,
+        "friction": mu * n - ft,
+        "friction_use": ft / (mu * n) if n > 0 else math.inf,
     }
-    hx, hy = c._half_sizes()
     if comp is None:
         out["cop_y"] = n * hy - abs(mx)
         out["cop_x"] = n * hx - abs(my)
-        out["torsion"] = c._torsion() * n - abs(mz)
+        out["torsion"] = mt * n - abs(mz)
         return out
     if "Mx" in comp:
         out["cop_y"] = n * hy - abs(comp["Mx"])
     if "My" in comp:
         out["cop_x"] = n * hx - abs(comp["My"])
     if "Mz" in comp:
-        out["torsion"] = c._torsion() * n - abs(comp["Mz"])
+        out["torsion"] = mt * n - abs(comp["Mz"])
     return out
 
 
@@ -112,22 +119,24 @@ def fast_report(tau, prob, contacts, status: ControlStatus, f=None) -> ControlRe
         f = prob.F_tau @ tau + prob.f0
     forces = {}
     margins = status.contact_margins
+    consts = prob.margin_constants
+    if len(consts) != len(contacts):
+        consts = [None] * len(contacts)
     i = 0
-    for c in contacts:
-        blk = f[i : i + c.dim]
+    for c, k in zip(contacts, consts):
+        dim = c.dim
+        blk = f[i : i + dim]
         forces[c.name] = blk
-        margins[c.name] = contact_margins(c, blk)
-        i += c.dim
+        margins[c.name] = contact_margins(c, blk, k) if k is not None else c.margins(blk)
+        i += dim
     res = status.task_residuals
     tasks = prob.tasks
-    Ym = prob.Y_motion
-    if Ym is not None and len(tasks) > 1 and all(rows.G is None for rows in tasks):
-        e = Ym @ tau
+    offsets = prob.motion_offsets  # set when every task is a motion task (rows of Y_motion)
+    if offsets is not None and len(tasks) > 1:
+        e = prob.Y_motion @ tau
         e -= prob.r_motion
-        offsets = [0]
-        for rows in tasks[:-1]:
-            offsets.append(offsets[-1] + len(rows.r))
-        for rows, v in zip(tasks, np.add.reduceat(e * e, offsets).tolist()):
+        e *= e
+        for rows, v in zip(tasks, np.add.reduceat(e, offsets).tolist()):
             res[rows.task.name] = math.sqrt(v)
     else:
         for rows in tasks:

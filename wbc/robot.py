@@ -59,7 +59,8 @@ def _symmetrize_from_upper(A: np.ndarray) -> np.ndarray:
 def _state_vector(name: str, x, size: int) -> np.ndarray:
     """``check_vector`` with a fast path for the per-step state (a float64 vector of the right
     size, all finite: returned as is); anything else goes through ``check_vector``."""
-    if type(x) is np.ndarray and x.dtype == np.float64 and x.shape == (size,) and np.isfinite(x).all():
+    # x @ x is finite iff every entry is (or overflows for |x| > 1e154: then check_vector decides)
+    if type(x) is np.ndarray and x.dtype == np.float64 and x.shape == (size,) and math.isfinite(x @ x):
         return x
     return check_vector(name, x, size)
 
@@ -132,6 +133,8 @@ class Robot:
         self.q = None
         self.v = None
         self._Ainv = None
+        self._A = None
+        self._b = None
 
     # ----------------------------------------------------------------- description
     def _build_selection(self) -> None:
@@ -209,7 +212,7 @@ class Robot:
     def update(self, q, v) -> None:
         """Compute all per-state quantities at (q, v), once.
 
-        One ``computeAllTerms`` gives A (upper triangle, symmetrised here), b + g, the joint
+        One ``computeAllTerms`` gives A (upper triangle, symmetrised when :attr:`A` is read), b + g, the joint
         Jacobians, the CoM and J_com; its internal pass leaves ``data.a`` at q̈ = 0, so the
         classical frame accelerations read afterwards are the drifts J̇q̇ of eq. (6) and (17).
         """
@@ -222,23 +225,37 @@ class Robot:
         model, data = self.model, self.data
         pin.computeAllTerms(model, data, q, v)
         pin.updateFramePlacements(model, data)
-        pin.centerOfMass(model, data, pin.KinematicLevel.ACCELERATION, False)
+        # the return value is data.com[0] as an array: indexing data.com converts the list
+        self.com = pin.centerOfMass(model, data, pin.KinematicLevel.ACCELERATION, False)
         fills_g = _ALLTERMS_FILLS_G.get(id(model))
         if fills_g is None:
             fills_g = _ALLTERMS_FILLS_G[id(model)] = _allterms_fills_g(model, q)
         if not fills_g:  # Pinocchio 4's computeAllTerms fills data.g already
             pin.computeGeneralizedGravity(model, data, q)
-        A = data.M
-        _symmetrize_from_upper(A)
-        self.A = A
         self.nle = data.nle
         self.g = data.g
-        self.b = data.nle - data.g
-        self.com = data.com[0]
         self.Jcom = data.Jcom
         self.com_drift = data.acom[0]
         self.q, self.v = q, v
         self._Ainv = None
+        self._A = None
+        self._b = None
+
+    @property
+    def A(self) -> np.ndarray:
+        """The joint-space inertia A(q) of eq. (2) (CRBA, symmetrised on first use per state)."""
+        self._require_state()
+        if self._A is None:
+            self._A = _symmetrize_from_upper(self.data.M)
+        return self._A
+
+    @property
+    def b(self) -> np.ndarray:
+        """Coriolis and centrifugal forces b(q, q̇) of eq. (2): nle − g."""
+        self._require_state()
+        if self._b is None:
+            self._b = self.nle - self.g
+        return self._b
 
     @property
     def Ainv(self) -> np.ndarray:
