@@ -83,7 +83,8 @@ def _resolve_mesh(filename: str, urdf_dir: Path, package_dirs) -> str | None:
     return None
 
 
-def patch_urdf(urdf_path: str, package_dirs=(), out_path: str | None = None) -> tuple[str, list[str]]:
+def patch_urdf(urdf_path: str, package_dirs=(), out_path: str | None = None,
+               extra_collisions=()) -> tuple[str, list[str]]:
     """Write a copy of ``urdf_path`` that PyBullet parses exactly like Pinocchio does.
 
     * ``package://`` (and relative) mesh paths become absolute, using ``package_dirs``;
@@ -92,7 +93,9 @@ def patch_urdf(urdf_path: str, package_dirs=(), out_path: str | None = None) -> 
       silently drop the link);
     * links without ``<inertial>`` get an explicit zero-mass one: PyBullet would otherwise give
       them m = 1 kg and I = 1 (G1 has four such links), whereas Pinocchio gives them nothing;
-    * comments (Talos keeps a xacro collision mesh in one) are dropped.
+    * comments (Talos keeps a xacro collision mesh in one) are dropped;
+    * ``extra_collisions`` (see :class:`PyBulletPlant`) are appended to their links as
+      ``<collision>`` elements (a tool held in a hand: collision only, no mass).
 
     Returns ``(path, notes)``: the patched file and a list of what was changed.
     """
@@ -124,6 +127,31 @@ def patch_urdf(urdf_path: str, package_dirs=(), out_path: str | None = None) -> 
             ET.SubElement(inertial, "mass", value="0")
             ET.SubElement(inertial, "inertia", ixx="0", ixy="0", ixz="0", iyy="0", iyz="0", izz="0")
             notes.append(f"{lname}: added zero-mass inertial (PyBullet default is 1 kg)")
+    links = {link.get("name"): link for link in root.findall("link")}
+    for spec in extra_collisions:
+        lname = spec["link"]
+        if lname not in links:
+            raise WbcError(f"extra collision: no URDF link {lname!r} in {urdf_path}")
+        col = ET.SubElement(links[lname], "collision", name=str(spec.get("name", f"{lname}_extra")))
+        ET.SubElement(col, "origin", xyz=" ".join(f"{float(x):.9g}" for x in spec.get("xyz", (0.0, 0.0, 0.0))),
+                      rpy=" ".join(f"{float(x):.9g}" for x in spec.get("rpy", (0.0, 0.0, 0.0))))
+        elems = [col]
+        if spec.get("rgba") is not None:  # also shown in renders
+            vis = ET.SubElement(links[lname], "visual")
+            ET.SubElement(vis, "origin", xyz=col.find("origin").get("xyz"), rpy=col.find("origin").get("rpy"))
+            elems.append(vis)
+        for elem in elems:
+            geom = ET.SubElement(elem, "geometry")
+            if "sphere" in spec:
+                ET.SubElement(geom, "sphere", radius=f"{float(spec['sphere']):.9g}")
+            elif "box" in spec:
+                ET.SubElement(geom, "box", size=" ".join(f"{2.0 * float(x):.9g}" for x in spec["box"]))
+            else:
+                raise WbcError(f"extra collision on {lname!r}: give 'sphere' (radius) or 'box' (half extents), got {spec}")
+        if len(elems) > 1:
+            mat = ET.SubElement(elems[1], "material", name=f"{lname}_extra_material")
+            ET.SubElement(mat, "color", rgba=" ".join(f"{float(x):.4g}" for x in spec["rgba"]))
+        notes.append(f"{lname}: added collision {dict(spec)}")
     if out_path is None:
         fd, out_path = tempfile.mkstemp(suffix=".urdf", prefix=urdf_path.stem + "_pybullet_")
         os.close(fd)
@@ -195,10 +223,18 @@ class PyBulletPlant:
     fixed_base : weld the base link to the world (at the pose of the last :meth:`reset`); a
         robot loaded without free-flyer is always welded, with its URDF root at the origin.
     ground : add the ground plane (``self.ground`` is its body id, or None).
+    extra_collisions : collision shapes added to robot links at load time, a tool the robot
+        holds (collision only: no mass, so the simulated dynamics stay Pinocchio's); each a
+        dict ``{"link": URDF link, "sphere": radius}`` or ``{"link", "box": half extents}``,
+        with optional ``"xyz"``/``"rpy"`` (in the link frame), ``"name"`` and ``"rgba"`` (then
+        also a visual of the same shape). Default: the
+        robot's ``extra_collisions`` attribute if it has one (a behaviour sets it, as it adds
+        its frames, before the runner builds the plant), else none.
     """
 
     def __init__(self, robot, *, dt: float = 1e-3, gui: bool = False, seed: int = 0,
-                 ground_friction: float = 1.0, fixed_base: bool = False, ground: bool = True):
+                 ground_friction: float = 1.0, fixed_base: bool = False, ground: bool = True,
+                 extra_collisions=None):
         if robot.urdf_path is None:
             raise WbcError(f"robot {robot.name!r} has no urdf_path: the plant needs the URDF")
         if not dt > 0:
@@ -240,7 +276,10 @@ class PyBulletPlant:
             self._texture_ground(c)
 
         # robot
-        patched, self.urdf_notes = patch_urdf(robot.urdf_path, robot.package_dirs)
+        if extra_collisions is None:
+            extra_collisions = getattr(robot, "extra_collisions", ())
+        self.extra_collisions = [dict(e) for e in extra_collisions]
+        patched, self.urdf_notes = patch_urdf(robot.urdf_path, robot.package_dirs, extra_collisions=self.extra_collisions)
         try:
             flags = pb.URDF_USE_INERTIA_FROM_FILE
             self.body = c.loadURDF(patched, basePosition=[0, 0, 0], useFixedBase=self.fixed_base, flags=flags)
@@ -361,7 +400,17 @@ class PyBulletPlant:
         return out
 
     def _link(self, name: str) -> _LinkRef:
-        """A URDF link name, or a Pinocchio frame (resolved to its URDF link + offset)."""
+        """A URDF link name, or a Pinocchio frame (resolved to its URDF link + offset); cached
+        per name (the logger resolves each tracked frame at every step)."""
+        cache = self.__dict__.setdefault("_link_cache", {})
+        ref = cache.get(name) if isinstance(name, str) else None
+        if ref is None:
+            ref = self._resolve_link(name)
+            if isinstance(name, str):
+                cache[name] = ref
+        return ref
+
+    def _resolve_link(self, name: str) -> _LinkRef:
         if isinstance(name, str) and name in self.link_index:
             return _LinkRef(name, self.link_index[name], pin.SE3.Identity())
         model = self.model

@@ -185,7 +185,7 @@ def plot_jump(beh, log, out) -> Path:
 def plot_window(beh, log, out) -> Path:
     """``window.png`` (§V-E, Fig. 9): the normal force of the hand on the glass measured in the
     plant (solid), predicted by the controller (dashed) and its reference with the ±25 % band;
-    the fingertip's path on the window plane (along the walk, height) against the reference
+    the hand's (sponge's) path on the window plane (along the walk, height) against the reference
     path; the in-plane path error over time. Standing wiping and walking are shaded."""
     out = Path(out)
     t = log["t"]
@@ -217,8 +217,8 @@ def plot_window(beh, log, out) -> Path:
     stand = wiping & (t < t_walk)
     walk = wiping & (t >= t_walk)
     ax.plot(ref[wiping] @ t1, ref[wiping] @ t2, ":", color="k", lw=1, label="reference path")
-    ax.plot(pos[stand] @ t1, pos[stand] @ t2, color="tab:blue", lw=1, label="fingertips, standing")
-    ax.plot(pos[walk] @ t1, pos[walk] @ t2, color="tab:red", lw=1, label="fingertips, walking")
+    ax.plot(pos[stand] @ t1, pos[stand] @ t2, color="tab:blue", lw=1, label="hand, standing")
+    ax.plot(pos[walk] @ t1, pos[walk] @ t2, color="tab:red", lw=1, label="hand, walking")
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("along the window (x) [m]")
     ax.set_ylabel("height (z) [m]")

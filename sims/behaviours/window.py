@@ -13,39 +13,53 @@ the robot) is n = +y; the plane's tangent directions are t₁ = x (along the pat
 The glass has a low Coulomb coefficient (``window_friction`` = 0.2, the plant's effective μ).
 The wiping circles are centred beside the feet (``hand_ahead`` = 0) at ``hand_height`` = 1.1 m.
 
-The cleaning hand. Talos pushes with the three fingertips of its (closed) gripper, the hand
-pointing at the glass: the contact frame ``<side>_wipe`` sits at the fingertips' end,
-``tip_offset`` = 0.152 m along −z of ``gripper_<side>_base_link``, with the gripper's axes, so
-its z axis points from the glass back into the hand: the window's outward normal when the
-hand is square to the glass. A push along the hand's axis loads the shoulder and elbow, not
-the weak wrists (3–6.6 N·m). Posture (design-time IK, :func:`arm_ik`, over the chest yaw and
-the 7 arm joints, kept ≥ 0.35 rad inside the arm's joint limits, static torques weighed): the
-chest turns 35° toward the window (Walk's torso and head orientation targets turn with it, the
-pelvis does not), the elbow is bent ~95°, the forearm points forward and outward and the wrist
-bends the hand toward the glass; gravity plus a 20 N push need at most half of any arm
-joint's torque limit (the shoulder roll, 22 N·m, is the tightest). Pointing the hand sideways
-without turning the chest needs more wrist bend than Talos's wrist has (±0.7 rad pitch): the
-wrist then sits on its limits, which PyBullet enforces and the controller does not know.
+The cleaning hand holds a sponge: a ball of radius 4.5 cm held between the open fingertips,
+centred on the gripper's axis 0.135 m below ``gripper_<side>_base_link`` (it reaches 2.85 cm
+beyond the fingertips, so the hand may tilt ~19° before a fingertip could touch). It is a
+collision shape of the gripper link added when the plant loads the URDF (the robot's
+``extra_collisions``, read by :class:`~sims.plant.PyBulletPlant`; collision only, no mass).
+Why: with the bare gripper the three fingertips' convex meshes touched the glass one, two or
+three at a time and with a changing number of manifold points each; every exchange redistributed
+the force in one solver step, the measured total jumped (11–370 N, 1.6 % of the steps outside
+±25 %). A ball on a plane has one contact point, always. The contact frame ``<side>_wipe`` is
+the ball's centre (``sponge_centre``), with the gripper's axes: its z axis points from the glass
+back into the hand, the window's normal when the hand is square to it. ``sponge=False`` gives
+the old fingertip contact (frame at the fingertips' end, ``tip_offset`` = 0.152 m). Posture
+(design-time IK, :func:`arm_ik`, over the chest yaw and the 7 arm joints, kept ≥ 0.35 rad
+inside the arm's joint limits, static torques weighed): the chest turns 35° toward the window
+(Walk's torso and head orientation targets turn with it, the pelvis does not), the elbow is
+bent ~95°, the forearm points forward and outward and the wrist bends the hand toward the
+glass; gravity plus a 20 N push need at most half of any arm joint's torque limit.
 
-Hand contact model: a 1-D *normal* contact (:class:`NormalContact`, ``rows = (2,)``,
+Hand contact model: a 1-D *sliding* contact (:class:`NormalContact`, ``rows = (2,)``,
 ``component_names = ("Fz",)``). A rigid 3-D point contact would forbid the sliding that
-wiping is; here only the normal direction is constrained (the fingertip's acceleration along n
-is zero, the QP's J_c q̈ + J̇_c q̇ = 0 with J_c = nᵀ J_p), the two tangential directions stay
-free for the motion task. Its conditions are unilateral with bounds, a f_min ≤ −F_z ≤ a f_max
-(f_c is robot-on-environment, so pushing is F_z < 0; ``a`` the §IV activation). The model
-is frictionless: the Coulomb friction of the glass on the sliding fingertips (≤ μ F_n = 4 N at
-20 N) is a disturbance that the in-plane motion task rejects, which is why the glass is
-slippery. The normal is the window's (a fixed world direction), not the hand's z axis: the
-constraint stays right when the hand tilts a little.
+wiping is; here only the normal direction is constrained (the ball centre's acceleration along
+n is zero), the two tangential directions stay free for the motion task. Its conditions are
+unilateral with bounds, a f_min ≤ −F_z ≤ a f_max (f_c is robot-on-environment, so pushing is
+F_z < 0; ``a`` the §IV activation). The glass's kinetic friction on the sliding ball (μ F_n =
+4 N at 20 N, μ = ``window_friction`` = 0.2) is *in the model*: the contact's force is
+F_z (n − μ ŝ) at the touching point, ŝ the commanded sliding direction (the path's velocity,
+Coulomb's law regularised below ``SLIP_EPS``). Why: unmodelled, that friction (and its moment
+about the ball's centre) was a torque disturbance on the light wrist and forearm joints that
+the soft tasks' feedback could not reject; it drove the arm onto its joint limits (PyBullet
+stops a joint at its limit in one step: a force spike at the hand) and, at the start of the
+wiping, where the sliding is slow and the plant's friction is static, made the ball *roll* on
+the glass until the forearm's 3 N·m saturated (a 20 → 9 N dip). The commanded direction, not
+the measured one, keeps the ball sliding from the first millimetre. The normal is the window's
+(a fixed world direction): the constraint stays right when the hand tilts.
 
 Hybrid control (the force/motion split):
-    * motion in the plane: :class:`PlanarPositionTask`, the fingertip's position projected on
+    * motion in the plane: :class:`PlanarPositionTask`, the ball centre's position projected on
       (t₁, t₂), PD + feed-forward, kp 400;
     * force along n: :class:`~tasks.ContactForceTask` on the hand contact, ``{"Fz": −force}``,
       in the QP's contact-force space (§III-C, the force is a QP variable through (9)), weight 1:
-      feed-forward only, no force feedback (the plant's measured mean is within 3 % of it);
-    * the hand's orientation (square to the glass) at moderate gain, the arm's remaining
-      redundancy (elbow swivel) by a low-gain arm posture toward a design-time IK solution;
+      feed-forward only, no force feedback (the plant's measured force is within 9 % of it at
+      every step);
+    * the hand's axis square to the glass (:class:`AxisTask`, 2-D: the ball does not care
+      about the hand's spin about the normal, which is left to the arm), the arm's remaining
+      redundancy by an arm posture toward a design-time IK solution (kp 25, weight 0.1:
+      weaker, the arm's self-motion swings freely under the energy term); the QP's joint-limit
+      bounds are on (``joint_limits``);
     * the CoM reference leans toward the window by F h / (m g) (h the hand height), ramped
       with the force, so the 20 N push does not shift the feet's CoP;
     * in double support, :class:`FootShearTask` shares the feet's tangential force in
@@ -56,10 +70,10 @@ Hybrid control (the force/motion split):
 
 Timeline and transitions (§IV):
     1. ``settle`` (0.2 s), then ``reach`` (1.5 s): the arm follows a minimum-jerk joint
-       trajectory to the pre-contact posture (IK: fingertips ``gap`` = 2 cm from the glass at
+       trajectory to the pre-contact posture (IK: sponge ``gap`` = 2 cm from the glass at
        the first point of the wiping path, hand square to it) and the chest turns.
     2. ``approach``: compliant approach, a *low-gain* (kp 30) 3-D position task whose target
-       moves through the glass along −n at 2 cm/s, until the plant reports the fingertips'
+       moves through the glass along −n at 2 cm/s, until the plant reports the hand's
        normal force above ``touch_n`` (3 N) (the impact: one plant step of ~60 N, an impulse
        of ~0.06 N·s).
     3. ``press`` (0.6 s): the hand contact is added with activation ramping 0 → 1 (its force
@@ -73,15 +87,15 @@ Timeline and transitions (§IV):
        gives both arms is restricted to the other arm (grippers kept).
     6. after the last step, wiping goes on for ``end_wipe`` s.
 
-Metrics (besides Walk's): ``normal_force_error_rms_n`` and ``normal_force_within_25pct``
-(fraction of control steps with the plant's normal force within ±25 % of the reference), both
-from the end of the force ramp to the end; ``path_error_rms_m`` (in-plane fingertip position
-against the reference, during wiping); ``steps``; ``lost_contact`` (the plant reported the
-fingertips' normal force below ``lost_n`` = 1 N at any control step after the press);
-``fell``; ``normal_force_within_25pct_10ms`` is the same fraction for the force averaged over
-the last 10 ms (a wrist sensor's view: PyBullet has isolated one-step spikes when a
-fingertip's contact point changes). ``max_friction_use`` is over the feet only (the fingertips slide by design; their
-friction use is ``hand_friction_use``).
+Metrics (besides Walk's): ``normal_force_error_rms_n``, ``normal_force_within_25pct`` (fraction
+of control steps with the plant's normal force within ±25 % of the reference) and
+``normal_force_max_deviation_n`` / ``_pct``, all raw (every control step, unfiltered) from the
+end of the force ramp to the end; ``path_error_rms_m`` (in-plane position of the ball's centre
+against the reference, during wiping); ``steps``; ``lost_contact`` (the plant reported a
+normal force below ``lost_n`` = 1 N at any control step after the press); ``fell``;
+``hand_touching_links`` (which robot links touched the glass, control steps per link set,
+after the touch). ``max_friction_use`` is over the feet only (the ball slides by design; its
+friction use is ``hand_friction_use``, ≈ 1).
 """
 
 from __future__ import annotations
@@ -102,6 +116,11 @@ from .walk import MIN_ACTIVATION, Walk, smoothstep
 WINDOW_DEFAULTS = {
     "talos": {
         "tip_offset": 0.152,  # fingertips' end below gripper_<side>_base_link (collision meshes)
+        # the wiping sponge held between the open fingertips (which are 9.2 cm apart, their
+        # ends 0.152 m below the gripper frame): a ball of this radius centred on the gripper's
+        # axis at this depth, reaching 2.85 cm beyond the fingertips
+        "sponge_radius": 0.045,
+        "sponge_centre": 0.135,
         "window_distance": 0.68,  # glass plane from the feet midpoint, sideways
         "hand_ahead": 0.0,  # wiping centre ahead of the feet midpoint
         "hand_height": 1.10,  # wiping centre above the ground
@@ -121,54 +140,116 @@ WINDOW_GAINS = {
     "approach": {"kp": 30.0, "weight": 10.0},  # §IV compliant approach: very low position gain
     "wipe": {"kp": 400.0, "weight": 10.0},  # in-plane motion while in contact
     "hand_orientation": {"kp": 100.0, "weight": 1.0},
-    "arm_posture": {"kp": 5.0, "weight": 0.01},  # the arm's null space while in contact
+    "arm_posture": {"kp": 25.0, "weight": 0.1},  # the arm's null space while in contact
     "force": {"weight": 1.0},
     "foot_shear": {"weight": 1e-3},  # double-support internal shear (see FootShearTask)
 }
 
 PHASES = ("settle", "reach", "approach", "press", "wipe", "walk", "end")
 
-#: The fingertips count as loaded (for the friction-use statistic) above this normal force [N].
+#: Below this sliding speed [m/s] the modelled friction fades linearly to 0 (Coulomb's law
+#: regularised: at the start of the wiping, the plant's friction is partly static).
+SLIP_EPS = 0.005
+
+#: The hand counts as loaded (for the friction-use statistic) above this normal force [N].
 LOADED = 5.0
 
 
 # ============================================================================ contact
 class NormalContact(Contact):
-    """A 1-D unilateral contact: only the normal motion of a point is constrained.
+    """A 1-D unilateral contact: only the normal motion of a point is constrained, optionally
+    with the kinetic (Coulomb) friction of the sliding point in its force.
 
     The frame's origin may slide freely in the contact plane; along the fixed world direction
     ``normal`` (the environment's outward normal, pointing into the robot) its acceleration is
     constrained, ``nᵀ(J_p q̈ + J̇_p q̇) = −damping · nᵀ ṗ`` (``damping`` = 0: the rigid contact of
     the paper; > 0 damps a residual normal velocity). One force component ``Fz`` = nᵀ f, the
     force of the robot on the environment along n (pushing: Fz < 0), with the conditions
-    ``a f_min ≤ −Fz ≤ a f_max`` (``a`` the §IV activation). No friction: tangential forces are
-    outside the model.
+    ``a f_min ≤ −Fz ≤ a f_max`` (``a`` the §IV activation).
+
+    ``friction`` = 0: no friction, tangential forces are outside the model. ``friction`` = μ > 0:
+    a *sliding* contact. The glass then pushes on the robot with −Fz n and rubs it with the
+    kinetic friction μ Fz ŝ against the sliding velocity of the touching point (ŝ its in-plane
+    velocity over max(|v|, ``slip_eps``): Coulomb's law, regularised at rest), so the force of
+    the robot on the environment is f = Fz (n − μ ŝ), applied at the touching point, ``offset``
+    along −n from the frame's origin (a ball's centre: its radius). In eq. (2) the force enters
+    through J_fᵀ Fz, J_f = nᵀ J_p − μ ŝᵀ J_t (J_t the touching point's Jacobian); the contact's
+    one row must both carry the force and state the constraint, so the row is J_f and its drift
+    is chosen so that J_f q̈ + drift = 0 is the normal constraint when the touching point's
+    tangential acceleration is ``expected_acceleration`` (world; the behaviour sets its path's),
+    nᵀ p̈ = μ ŝᵀ(p̈_t − expected) instead of 0: small, and 0 along a path at constant speed.
+    The friction is then in the controller's model instead of a disturbance for the feedback
+    of the other tasks to reject (through the arm's dynamics, the wrist's above all).
     """
 
     rows = (2,)
     component_names = ("Fz",)
     kind = "normal"
 
-    def __init__(self, frame: str, normal, *, f_min: float = 1.0, f_max: float = 200.0, damping: float = 0.0, **kwargs):
+    def __init__(self, frame: str, normal, *, f_min: float = 1.0, f_max: float = 200.0, damping: float = 0.0,
+                 friction: float = 0.0, offset: float = 0.0, slip_eps: float = 0.01, **kwargs):
         n = np.asarray(normal, dtype=float).reshape(3)
         if not np.linalg.norm(n) > 0:
             raise wbc.WbcError(f"{frame}: the contact normal must be a non-zero 3-vector, got {normal}")
+        if not (friction >= 0 and math.isfinite(friction)) or not slip_eps > 0:
+            raise wbc.WbcError(f"{frame}: friction must be ≥ 0 and slip_eps > 0, got {friction}, {slip_eps}")
         kwargs.setdefault("mu", 1.0)
         super().__init__(frame, f_min=f_min, f_max=f_max, **kwargs)
         self.normal = tuple(float(x) for x in n / np.linalg.norm(n))  # a tuple: the QP caches blocks by value
         self.damping = float(damping)
+        self.friction = float(friction)
+        self.offset = float(offset)
+        self.slip_eps = float(slip_eps)
+        self.expected_acceleration = np.zeros(3)
+        self.qdd_estimate = None
+        self.slip_velocity = None
+
+    def slip_direction(self, robot) -> np.ndarray:
+        """ŝ: the sliding velocity over max(|v|, slip_eps) (|ŝ| ≤ 1); the velocity is
+        ``slip_velocity`` if set (the commanded one: see :class:`Window`), else the touching
+        point's, from the state."""
+        n = np.asarray(self.normal)
+        if self.slip_velocity is not None:
+            v = np.array(self.slip_velocity, dtype=float)
+        else:
+            V = robot.frame_velocity(self.frame_id(robot), WORLD_ALIGNED)
+            v = V[:3] + np.cross(V[3:], -self.offset * n)
+        v -= (n @ v) * n
+        return v / max(float(np.linalg.norm(v)), self.slip_eps)
 
     def jacobian(self, robot) -> np.ndarray:
-        J = robot.frame_jacobian(self.frame_id(robot), WORLD_ALIGNED)[:3]
-        return (np.asarray(self.normal) @ J)[None, :]
+        J = robot.frame_jacobian(self.frame_id(robot), WORLD_ALIGNED)
+        n = np.asarray(self.normal)
+        row = n @ J[:3]
+        if self.friction:
+            s = self.slip_direction(robot)
+            # the touching point o = −offset n from the origin: v_t = v + ω × o, so
+            # ŝᵀ J_t = ŝᵀ J_p + (o × ŝ)ᵀ J_ω
+            row = row - self.friction * (s @ J[:3] + np.cross(-self.offset * n, s) @ J[3:])
+        return row[None, :]
 
     def drift(self, robot) -> np.ndarray:
         n = np.asarray(self.normal)
         fid = self.frame_id(robot)
-        a = n @ robot.frame_drift(fid, WORLD_ALIGNED)[:3]
+        d = robot.frame_drift(fid, WORLD_ALIGNED)[:3]
+        a = n @ d
         if self.damping:
             a += self.damping * float(n @ robot.frame_velocity(fid, WORLD_ALIGNED)[:3])
+        if self.friction:
+            s = self.slip_direction(robot)
+            if self.qdd_estimate is not None:  # ŝᵀ J_t q̈ as the controller's last q̈ makes it
+                J = robot.frame_jacobian(fid, WORLD_ALIGNED)
+                o = -self.offset * n
+                a += self.friction * float((s @ J[:3] + np.cross(o, s) @ J[3:]) @ self.qdd_estimate)
+            else:
+                a += self.friction * float(s @ (self.expected_acceleration - d))
         return np.array([a])
+
+    def friction_force(self, robot, Fz: float) -> np.ndarray:
+        """The modelled friction part of f (robot on environment, world): −μ Fz ŝ."""
+        if not self.friction:
+            return np.zeros(3)
+        return -self.friction * float(Fz) * self.slip_direction(robot)
 
     def inequalities(self):
         fmin, fmax = self.normal_bounds()
@@ -185,7 +266,8 @@ class NormalContact(Contact):
         return {"normal": n - fmin, "normal_max": fmax - n}
 
     def __repr__(self):
-        return f"NormalContact({self.frame!r}, normal={self.normal})"
+        fr = f", friction={self.friction:g}" if self.friction else ""
+        return f"NormalContact({self.frame!r}, normal={self.normal}{fr})"
 
 
 # ============================================================================ task
@@ -233,6 +315,41 @@ class PlanarPositionTask(MotionTask):
 
     def __repr__(self):
         return f"PlanarPositionTask({self.frame!r}, dim={self.dim}, kp={self.kp[0]:g}, weight={self.weight:g})"
+
+
+class AxisTask(MotionTask):
+    """Direction of a frame's z axis: it along the world unit vector ``axis`` (2 rows, the
+    rotation's components on the rows of ``tangents``, an orthonormal 2 × 3 basis of the plane
+    ⟂ ``axis``); the rotation about ``axis`` stays free. Error z × axis (the rotation vector
+    taking z to ``axis``, exact in direction, sin of the angle in size), J = P J_ω.
+    Here: the hand's axis square to the glass, its spin about the normal left to the arm (a
+    ball touches the glass the same whatever the spin)."""
+
+    def __init__(self, frame: str, axis, tangents, *, name: str | None = None, **kwargs):
+        P = np.atleast_2d(np.asarray(tangents, dtype=float))
+        super().__init__(name or f"{frame}_axis", P.shape[0], **kwargs)
+        self.frame = frame
+        self.axis = np.asarray(axis, dtype=float).reshape(3) / np.linalg.norm(axis)
+        self.P = P
+        self._fid = None
+
+    def _frame(self, robot):
+        if self._fid is None:
+            self._fid = robot.frame_id(self.frame)
+        return self._fid
+
+    def error(self, robot):
+        z = robot.frame_placement(self._frame(robot)).rotation[:, 2]
+        return self.P @ np.cross(z, self.axis)
+
+    def jacobian(self, robot):
+        return self.P @ robot.frame_jacobian(self._frame(robot), WORLD_ALIGNED)[3:]
+
+    def drift(self, robot):
+        return self.P @ robot.frame_drift(self._frame(robot), WORLD_ALIGNED)[3:]
+
+    def __repr__(self):
+        return f"AxisTask({self.frame!r}, axis={self.axis.tolist()}, kp={self.kp[0]:g}, weight={self.weight:g})"
 
 
 # ============================================================================ IK
@@ -348,7 +465,9 @@ class Window(Walk):
                  hand_ahead: float | None = None, hand_height: float | None = None, gap: float = 0.02,
                  approach_speed: float = 0.02, touch_n: float = 3.0, lost_n: float = 1.0, t_settle: float = 0.2,
                  t_reach: float = 1.5, t_press: float = 0.6, contact_ramp_s: float = 0.3, wipe_ramp_s: float = 1.0,
-                 contact_damping: float = 0.0, lean: bool = True, shear_control: bool = True, **walk_kwargs):
+                 contact_damping: float = 0.0, lean: bool = True, shear_control: bool = True, sponge: bool = True,
+                 joint_limits: bool = True, friction_model: bool = True, slip_from_reference: bool = True,
+                 **walk_kwargs):
         if robot.name not in WINDOW_DEFAULTS:
             raise wbc.WbcError(f"window: no cleaning-hand geometry for robot {robot.name!r}; known: {sorted(WINDOW_DEFAULTS)}")
         if side not in ("left", "right"):
@@ -367,11 +486,26 @@ class Window(Walk):
         self.contact_ramp_s, self.wipe_ramp_s = float(contact_ramp_s), float(wipe_ramp_s)
         self.lean = bool(lean)
         self.shear_control = bool(shear_control)
-        # ---- the contact frame at the fingertips (before any controller is built)
+        # ---- the sponge and the contact frame at its end (before any controller or plant is built)
         self.hand_frame = f"{side}_wipe"
         gripper = robot.hands[side]
+        self.sponge = bool(sponge)
+        if self.sponge:
+            # the contact frame at the ball's centre: a sphere on a plane keeps its centre at the
+            # distance r from the plane whatever the hand's orientation, so the 1-D contact
+            # constraint nᵀ p̈ = 0 holds exactly for it (at the touching point it would not when
+            # the hand tilts); in the plane, the centre and the touching point coincide
+            tip = d["sponge_centre"]
+            self.standoff = d["sponge_radius"]  # the frame's distance from the glass in contact
+            spec = {"link": gripper, "sphere": d["sponge_radius"], "xyz": (0.0, 0.0, -d["sponge_centre"]),
+                    "name": f"{side}_sponge", "rgba": (0.95, 0.85, 0.2, 1.0)}
+            extra = [e for e in getattr(robot, "extra_collisions", []) if e.get("name") != spec["name"]]
+            robot.extra_collisions = extra + [spec]  # read by the plant when it loads the URDF
+        else:
+            tip = d["tip_offset"]
+            self.standoff = 0.0
         if not robot.model.existFrame(self.hand_frame):
-            robot.add_frame(self.hand_frame, gripper, (0.0, 0.0, -d["tip_offset"]))
+            robot.add_frame(self.hand_frame, gripper, (0.0, 0.0, -tip))
         super().__init__(robot, steps=steps, step_length=step_length, **walk_kwargs)
         # ---- window geometry
         q0 = robot.q_reference("half_sitting")
@@ -400,9 +534,10 @@ class Window(Walk):
             seed = seed * np.array(d["mirror"], float)
         ik = dict(push=self.force, margins=[0.1] + [0.35] * len(self.arm_joints), max_yaw=d["max_torso_yaw"], yaw_index=0)
         self.q_pre, e_pre, a_pre, r_pre = arm_ik(robot, q0, ik_joints, self.hand_frame,
-                                                 self.start_point + self.gap * self.normal, self.normal,
+                                                 self.start_point + (self.gap + self.standoff) * self.normal, self.normal,
                                                  [seed, q0[ik_iq]], **ik)
-        self.q_centre, e_c, a_c, r_c = arm_ik(robot, q0, ik_joints, self.hand_frame, self.centre0, self.normal,
+        self.q_centre, e_c, a_c, r_c = arm_ik(robot, q0, ik_joints, self.hand_frame,
+                                              self.centre0 + self.standoff * self.normal, self.normal,
                                               [self.q_pre[ik_iq]], **ik)
         self.ik_report = {"pre_contact": {"position_error_m": e_pre, "axis_error_deg": a_pre, "static_torque_ratio": r_pre},
                           "centre": {"position_error_m": e_c, "axis_error_deg": a_c, "static_torque_ratio": r_c}}
@@ -416,6 +551,8 @@ class Window(Walk):
         # ---- tasks and contact of the cleaning hand
         g = WINDOW_GAINS
         ctrl = self.controller
+        if hasattr(ctrl, "joint_limits"):  # the QP's q̈ bounds that stop the joints before their limits
+            ctrl.joint_limits = bool(joint_limits)
         ctrl.remove_task(self.arms)  # Walk's arm posture: keep it on the other arm (and grippers) only
         others = [j for j in self.arms.joints if j not in self.arm_joints]
         ga = {"kp": self.arms.kp[0], "weight": self.arms.weight}
@@ -426,12 +563,19 @@ class Window(Walk):
         ctrl.add_task(self.arm)
         self.approach = FramePositionTask(self.hand_frame, name=f"{side}_hand_approach", kp=g["approach"]["kp"],
                                           weight=g["approach"]["weight"])
-        self.hand_orientation = FrameOrientationTask(self.hand_frame, self.hand_R, name=f"{side}_hand_orientation",
-                                                     kp=g["hand_orientation"]["kp"], weight=g["hand_orientation"]["weight"])
+        if self.sponge:  # the ball's contact does not depend on the hand's spin about the normal
+            self.hand_orientation = AxisTask(self.hand_frame, self.normal, self.tangents, name=f"{side}_hand_orientation",
+                                             kp=g["hand_orientation"]["kp"], weight=g["hand_orientation"]["weight"])
+        else:
+            self.hand_orientation = FrameOrientationTask(self.hand_frame, self.hand_R, name=f"{side}_hand_orientation",
+                                                         kp=g["hand_orientation"]["kp"], weight=g["hand_orientation"]["weight"])
         self.wipe = PlanarPositionTask(self.hand_frame, self.tangents, name=f"{side}_hand_wipe", kp=g["wipe"]["kp"],
                                        weight=g["wipe"]["weight"])
+        self.friction_model = bool(friction_model)
+        self.slip_from_reference = bool(slip_from_reference)
         self.hand_contact = NormalContact(self.hand_frame, self.normal, f_min=1.0, f_max=max(4.0 * self.force, 50.0),
-                                          damping=contact_damping, name=f"{side}_hand").bind(robot)
+                                          damping=contact_damping, friction=self.window_friction if friction_model else 0.0,
+                                          offset=self.standoff, slip_eps=SLIP_EPS, name=f"{side}_hand").bind(robot)
         self.force_task = ContactForceTask(self.hand_contact, {"Fz": 0.0}, weight=g["force"]["weight"])
         self.shear.weight = g["foot_shear"]["weight"]
         if not shear_control:
@@ -448,8 +592,10 @@ class Window(Walk):
         self._approach_start = None
         self._f_meas = 0.0
         self._f_ref = 0.0
-        self._path_ref = self.start_point.copy()
+        self._path_ref = self.start_point + self.standoff * self.normal
         self._lean = np.zeros(3)
+        self._touching: tuple[str, ...] = ()
+        self.touch_links: dict[str, int] = {}  # link set touching the glass -> control steps, after the touch
         self.events: list[dict] = []
 
     # ------------------------------------------------------------------ scene
@@ -483,14 +629,24 @@ class Window(Walk):
         return max(0.0, t - self.t_walk)
 
     def _measured_hand_normal(self, plant) -> float:
-        """nᵀ f of the glass on the fingertips' rigid body, from the plant [N] (≥ 0 pushing)."""
+        """nᵀ f of the glass on the gripper's rigid body (the sponge), from the plant [N] (≥ 0 pushing)."""
         M = pin.SE3(np.eye(3), self.robot.frame_placement(self.hand_frame).translation.copy())
         return float(self.normal @ plant.contact_wrench(self.hand_frame, M)[:3])
 
+    def _window_links(self, plant) -> tuple[str, ...]:
+        """The robot links touching the glass after the last plant step (names)."""
+        body = getattr(self, "window_body", None)
+        if body is None:
+            return ()
+        if not hasattr(self, "_link_names"):
+            self._link_names = {i: name for name, i in plant.link_index.items()}
+        links = {pt[3] for pt in plant.client.getContactPoints(bodyA=plant.body, bodyB=body)}
+        return tuple(sorted(self._link_names[i] for i in links))
+
     def path_reference(self, t: float):
-        """In-plane fingertip reference (world point, velocity, acceleration) at time t."""
+        """In-plane reference of the ball centre (world point, velocity, acceleration) at time t."""
         if self.t_touch is None:
-            return self.start_point.copy(), np.zeros(3), np.zeros(3)
+            return self.start_point + self.standoff * self.normal, np.zeros(3), np.zeros(3)
         t1, t2 = self.tangents
         tau = t - (self.t_touch + self.t_press)
         p = self.touch_point.copy()
@@ -524,6 +680,7 @@ class Window(Walk):
         super().update(self._walk_clock(t), q, v, plant)  # robot.update, feet, CoM, orientations
         f_meas = self._measured_hand_normal(plant)
         self._f_meas = f_meas
+        self._touching = self._window_links(plant)
         # -------- the arm and the hand
         if self.phase == "settle" and t >= self.t_settle:
             self.phase = "reach"
@@ -558,6 +715,8 @@ class Window(Walk):
                 self._make_contact(t)
         if self.phase in ("press", "wipe", "walk", "end"):
             self._update_contact(t, f_meas)
+            key = "+".join(self._touching) or "none"
+            self.touch_links[key] = self.touch_links.get(key, 0) + 1
         # -------- CoM lean against the hand force
         c = self.pattern.com(self._walk_clock(t))
         if self.lean:
@@ -617,6 +776,10 @@ class Window(Walk):
         p, v, a = self.path_reference(t)
         self._path_ref = p
         self.wipe.set_target(p, v, a)
+        self.hand_contact.expected_acceleration = a
+        self.hand_contact.slip_velocity = v if self.slip_from_reference else None
+        last = getattr(self.controller, "last_result", None)
+        self.hand_contact.qdd_estimate = None if last is None else last.qdd
 
     # ------------------------------------------------------------------ log
     def extra_log(self, t) -> dict:
@@ -650,6 +813,8 @@ class Window(Walk):
         m["window"] = {"plane_y_m": self.window_y, "normal": self.normal.tolist(), "friction": self.window_friction,
                        "force_n": self.force, "radius_m": self.radius, "period_s": self.period, "t_walk_s": self.t_walk}
         m["t_touch_s"] = self.t_touch
+        m["hand_touching_links"] = dict(self.touch_links)  # which robot links touched the glass (steps)
+        m["sponge"] = {"radius_m": self.standoff, "friction_model": self.friction_model} if self.sponge else None
         fm = log["meas/hand_normal"]
         fref = log["ref/hand_force"]
         fpred = -log[f"{hand}/f_pred"][:, 2]
@@ -666,11 +831,10 @@ class Window(Walk):
             m["normal_force_min_n"] = float(np.min(fm[after]))
             m["normal_force_max_n"] = float(np.max(fm[after]))
             m["normal_force_prediction_rms_n"] = float(np.sqrt(np.mean((fpred[after] - fm[after]) ** 2)))
-            # as a wrist force sensor of ~100 Hz bandwidth would see it: the mean of the last 10 ms
-            # (PyBullet has isolated one-step spikes when a fingertip's contact point changes)
-            k = max(1, int(round(0.01 / (t[1] - t[0])))) if len(t) > 1 else 1
-            f10 = np.convolve(fm, np.ones(k) / k)[: len(fm)]
-            m["normal_force_within_25pct_10ms"] = float(np.mean(np.abs(f10[after] - fref[after]) <= 0.25 * fref[after]))
+            # raw plant values, every control step: no filtering
+            dev = np.abs(err) / fref[after]
+            m["normal_force_max_deviation_n"] = float(np.max(np.abs(err)))
+            m["normal_force_max_deviation_pct"] = float(100.0 * np.max(dev))
             lost = fm[after] < self.lost_n
             m["lost_contact"] = bool(lost.any())
             m["lost_contact_s"] = float(lost.sum() * (t[1] - t[0])) if len(t) > 1 else 0.0
