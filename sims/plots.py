@@ -244,7 +244,8 @@ def plot_window(beh, log, out) -> Path:
 def plot_ladder(beh, log, out) -> Path:
     """``ladder.png``: heights of the hands, feet and CoM over time with each limb's swing
     shaded (top), horizontal distance of the CoM behind the ladder (middle), grip forces of the
-    hands and normal forces of the feet, predicted (dashed) and measured in the plant (bottom)."""
+    hands and normal forces of the feet, predicted (dashed) and measured in the plant, and the
+    measured force of unplanned robot–ladder contacts (bottom)."""
     out = Path(out)
     t = log["t"]
     colors = {"left_foot": "tab:blue", "right_foot": "tab:red", "left_hand": "tab:cyan", "right_hand": "tab:orange"}
@@ -286,6 +287,8 @@ def plot_ladder(beh, log, out) -> Path:
             c = colors[f"{side}_foot"]
             ax.plot(t, meas, color=c, lw=1, label=f"{side} foot normal measured" if name.endswith("rung_foot") else None)
             ax.plot(t, pred, "--", color=c, lw=0.8)
+    if "unplanned/force" in log:  # contacts the controller does not know about (shanks on rungs)
+        ax.plot(t, log["unplanned/force"], color="0.4", lw=0.8, label="unplanned contact (knees) measured")
     ax.set_ylabel("force [N]")
     ax.set_xlabel("t [s]")
     ax.legend(fontsize=7, ncol=3, loc="upper left")

@@ -71,6 +71,14 @@ rung. The internal contact forces (§III end, §V-A) are given to the QP as forc
 static distribution of each key posture that needs the least torque relative to each joint's
 limit. A knee that comes within 1 cm of its bound gets a keep-behind task.
 
+Determinism. A run is the same to the last bit in every process (any ``PYTHONHASHSEED``): the
+controller's QP and the static force distributions are solved with DAQP (exact active set).
+ProxSuite, the package's default, returns results that differ by ~1e-13 from one process to the
+next on identical inputs (its vectorised reductions depend on where the heap puts its arrays;
+seen as 21 or 28 iterations on the same static-force QP), and the climb — contacts made and
+broken, a 100 kg robot hanging from 3–6 N·m wrists — amplifies that into a visibly different
+trajectory within a few seconds (``--solver proxsuite`` still works, without that guarantee).
+
 Robots: Talos (the design below, vertical and inclined ladders; ``"inclined"`` holds the
 changes for a ladder leaning away, tuned at 75°). G1 was tried and dropped: its feet collide
 through four 5 mm spheres, which roll off a rung sideways.
@@ -552,6 +560,9 @@ class Ladder(Behaviour):
                                  "bilateral 3-row point contact")
         parser.add_argument("--hands-above", type=int, default=None, help="hands this many rungs above the feet")
         parser.add_argument("--pace", type=float, default=1.0, help="scale every phase duration by this factor")
+        # DAQP by default here (not ProxSuite): the climb is a closed loop that amplifies
+        # round-off, and only DAQP gives the same digits in every process (see Ladder)
+        parser.set_defaults(solver="daqp")
 
     @classmethod
     def from_args(cls, robot, args):
@@ -563,7 +574,7 @@ class Ladder(Behaviour):
     def __init__(self, robot, *, rungs: int = 4, spacing: float | None = None, incline_deg: float = 90.0,
                  rung_shape: str = "round", rung_radius: float | None = None, ladder_distance: float | None = None,
                  ladder_width: float | None = None, rung_friction: float = 0.8, mu: float = 0.6, grasp: str = "fixed",
-                 hands_above: int | None = None, pace: float = 1.0, controller: str = "qp", solver: str = "proxsuite",
+                 hands_above: int | None = None, pace: float = 1.0, controller: str = "qp", solver: str = "daqp",
                  touchdown_n: float | None = None, grasp_tolerance: float = 0.012, landing_gain_ratio: float = 0.25,
                  regularization: float = 1e-7, **overrides):
         super().__init__(robot)
@@ -811,7 +822,11 @@ class Ladder(Behaviour):
         Cb = np.vstack([C, JTa, -JTa])
         ub = np.concatenate([d, lim - ga, lim + ga])
         scale = H.shape[0] / np.trace(H)
-        sol = make_backend("proxsuite").solve(H * scale, gv * scale, Jc.T[:6], -robot.g[:6], Cb, ub, None, None)
+        # DAQP (exact active set): ProxSuite's answer to this ill-conditioned QP changes in the
+        # last digits from one process to the next (its SIMD reductions depend on where the heap
+        # puts its arrays; 21 or 28 iterations on the same numbers), and the closed loop
+        # amplifies a 1e-13 N difference in these force targets into a different climb
+        sol = make_backend("daqp").solve(H * scale, gv * scale, Jc.T[:6], -robot.g[:6], Cb, ub, None, None)
         out = {}
         if sol.ok:
             i = 0
@@ -828,7 +843,7 @@ class Ladder(Behaviour):
         A = self.static_forces(ph.key_from, drop)
         B = self.static_forces(ph.key_to, drop)
         targets = {}
-        for name in set(A) | set(B):
+        for name in [*A, *(n for n in B if n not in A)]:  # a fixed order (not a set's: hash-seeded)
             fa = A.get(name, B.get(name))
             fb = B.get(name, fa)
             targets[name] = (1.0 - s) * fa + s * fb
@@ -1139,6 +1154,47 @@ class Ladder(Behaviour):
             out[side] = sorted(rungs)
         return out
 
+    def _contact_conditions(self, log) -> dict:
+        """Exact Fig. 2 conditions (circular cone, not the QP's pyramid) of the feet's contacts,
+        on the controller's predicted forces and on the forces measured in the plant, over the
+        steps each contact is fully active: per contact the minimum normal force, the largest
+        friction use ‖F_t‖/(μ n) (predicted against the controller's μ, measured against the
+        plant's, i.e. the real slipping limit) and, for the prediction, the smallest margin of
+        every condition (≥ 0: inside). ``all_predicted_inside``: every predicted force of every
+        foot contact held its conditions (tolerance 1e-6·f_max)."""
+        t = log["t"]
+        out, ok = {}, True
+        pairs = [(f"{s}_foot", self.ground_contacts[s]) for s in SIDES] + \
+                [(f"{s}_rung_foot", self.rung_contacts[s]) for s in SIDES]
+        for name, c in pairs:
+            act = log[f"{name}/active"] & (log[f"{name}/activation"] >= 0.999) & (t >= SETTLE_S)
+            if not act.any():
+                continue
+            P = log[f"{name}/f_pred"][act][:, list(c.rows)]
+            M = log[f"{name}/f_meas"][act]
+            rows = [c.margins(f) for f in P]
+            worst = {k: float(min(r[k] for r in rows)) for k in rows[0] if k != "friction_use"}
+            tol = 1e-6 * max(1.0, c.f_max)
+            inside = all(v >= -tol for v in worst.values())
+            ok &= inside
+            n_m = -M[:, 2]
+            loaded = n_m > LOADED_N
+            use_m = np.hypot(M[loaded, 0], M[loaded, 1]) / (self.contact_friction(name) * n_m[loaded])
+            out[name] = {"kind": c.kind, "mu_controller": c.mu, "mu_plant": self.contact_friction(name), "steps": int(act.sum()),
+                         "min_normal_pred_n": float(np.min(-P[:, 2])), "min_normal_meas_n": float(np.min(n_m)),
+                         "p1_normal_meas_n": float(np.percentile(n_m, 1)),
+                         "max_friction_use_pred": float(max(r["friction_use"] for r in rows)),
+                         "max_friction_use_meas": float(np.max(use_m)) if use_m.size else None,
+                         "p99_friction_use_meas": float(np.percentile(use_m, 99)) if use_m.size else None,
+                         "min_margins_pred": worst, "predicted_inside": bool(inside)}
+        feet = [e for e in out.values()]
+        return {"all_predicted_inside": bool(ok),
+                "max_friction_use_pred": max(e["max_friction_use_pred"] for e in feet) if feet else None,
+                "max_friction_use_meas": max((e["max_friction_use_meas"] or 0.0) for e in feet) if feet else None,
+                "min_normal_pred_n": min(e["min_normal_pred_n"] for e in feet) if feet else None,
+                "min_normal_meas_n": min(e["min_normal_meas_n"] for e in feet) if feet else None,
+                "per_contact": out}
+
     def metrics(self, log, *, fell: bool, fell_at, wall_time: float) -> dict:
         """Base metrics plus: ``rungs_climbed`` (rungs both feet went up, checked against the
         rungs the soles touch in the plant at the end), ``com_rise_m`` against the design,
@@ -1192,13 +1248,16 @@ class Ladder(Behaviour):
         m["grip_max_force_n"] = max((g["max_force_pred_n"] or 0.0) for g in grip.values())
         m["grip_max_force_measured_n"] = max((g["max_force_meas_n"] or 0.0) for g in grip.values())
         m["grip_force_bound_n"] = self.hand_contacts["left"].grip_force
+        # ---- exact contact conditions (Fig. 2) of every foot contact, predicted and measured
+        m["contact_conditions"] = self._contact_conditions(log)
         # ---- line contacts: exact margins on predicted and measured forces
         line = {}
         for s in SIDES:
             c = self.rung_contacts[s]
             name = f"{s}_rung_foot"
             act = log[f"{name}/active"] & (log[f"{name}/activation"] >= 0.999) & (t >= SETTLE_S)
-            entry = {"kind": c.kind, "frame": c.frame, "mu": c.mu, "ly": getattr(c, "ly", None)}
+            entry = {"kind": c.kind, "frame": c.frame, "mu": c.mu, "ly": getattr(c, "ly", None),
+                     "mu_torsion": c._torsion(), "steps": int(np.sum(act))}
             for kind in ("pred", "meas"):
                 W = log[f"{name}/f_{kind}"][act]
                 rows = [c.margins(w[list(c.rows)]) for w in W]
@@ -1212,16 +1271,40 @@ class Ladder(Behaviour):
                     else:
                         margins[key] = float(np.min(vals))
                         p1[key] = float(np.percentile(vals, 1))
+                        margins[f"{key}_steps_outside"] = int(np.sum(vals < -1e-6 * max(1.0, c.f_max)))
                 entry[f"min_margins_{kind}"] = margins
                 entry[f"p1_margins_{kind}"] = p1  # 1st percentile: the minimum without single-step spikes
             if c.kind == "line" and act.any():
-                entry["max_abs_My_meas_nm"] = float(np.max(np.abs(log[f"{name}/f_meas"][act][:, 4])))
+                W = log[f"{name}/f_meas"][act]
+                n = np.maximum(-W[:, 2], 1e-9)
+                entry["max_abs_My_meas_nm"] = float(np.max(np.abs(W[:, 4])))
+                # the measured wrench against the PLANT's own limits (not the controller's
+                # conservative model): CoP along the rung within the sole's half width, torsion
+                # within what the rung's Coulomb friction (μ_plant) can give over that half width
+                half_sole = 0.5 * self.robot.foot_geometry[self.robot.feet[s]].ly
+                cop = np.abs(W[:, 3]) / n
+                arm = np.abs(W[:, 5]) / (self.rung_friction * n)
+                entry["measured_vs_plant"] = {
+                    "model_half_line_m": c.ly / 2, "sole_half_width_m": half_sole,
+                    "cop_along_rung_p99_m": float(np.percentile(cop, 99)), "cop_along_rung_max_m": float(np.max(cop)),
+                    "model_torsion_arm_m": c._torsion() / c.mu,
+                    "torsion_arm_p99_m": float(np.percentile(arm, 99)), "torsion_arm_max_m": float(np.max(arm)),
+                    "fraction_cop_outside_model": float(np.mean(cop > c.ly / 2)),
+                    "fraction_cop_outside_sole": float(np.mean(cop > half_sole)),
+                    "fraction_torsion_outside_model": float(np.mean(np.abs(W[:, 5]) > c._torsion() * n)),
+                    "fraction_torsion_outside_sole": float(np.mean(arm > half_sole)),
+                }
             line[name] = entry
         m["line_contacts"] = [n for n, e in line.items() if e["kind"] == "line"]
         m["rung_foot_contacts"] = line
         uf = log["unplanned/force"] if "unplanned/force" in log else np.zeros(len(t))
+        weight = self.robot.mass * 9.81
         m["unplanned_contact"] = {"max_force_n": float(np.max(uf)) if uf.size else 0.0,
                                   "fraction_of_time": float(np.mean(uf > LOADED_N)) if uf.size else 0.0,
+                                  "median_force_n": float(np.median(uf)) if uf.size else 0.0,
+                                  "p90_force_n": float(np.percentile(uf, 90)) if uf.size else 0.0,
+                                  "p99_force_n": float(np.percentile(uf, 99)) if uf.size else 0.0,
+                                  "p90_fraction_of_weight": float(np.percentile(uf, 90) / weight) if uf.size else 0.0,
                                   "links_max_force_n": {k: round(v, 1) for k, v in sorted(self.unplanned_links.items())},
                                   "links_first_touch_s": dict(sorted(self.unplanned_first.items(), key=lambda kv: kv[1]))}
         m["events"] = self.events

@@ -1,0 +1,194 @@
+"""Ladder climbing (§V-D): geometry, the climbing plan, and one climbing cycle in PyBullet,
+checked on physics outcomes measured in the plant."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+import wbc
+from sims.behaviours import BEHAVIOURS, Ladder
+from sims.cli import main
+from sims.plant import PyBulletPlant
+from sims.runner import RunConfig, Runner
+from sims.scene import Ladder as LadderGeometry
+
+
+# ---------------------------------------------------------------- geometry (fast)
+@pytest.mark.parametrize("incline", [90.0, 75.0])
+def test_ladder_geometry_places_rungs_along_the_rails(incline):
+    lad = LadderGeometry(n_rungs=5, spacing=0.25, incline_deg=incline, x_base=0.3)
+    for k in range(1, 5):
+        step = lad.rung_center(k + 1) - lad.rung_center(k)
+        assert np.linalg.norm(step) == pytest.approx(0.25)
+        assert step[2] == pytest.approx(0.25 * math.sin(math.radians(incline)))
+        assert step[0] == pytest.approx(0.25 * math.cos(math.radians(incline)), abs=1e-12)
+    assert lad.rung_top(1)[2] == pytest.approx(lad.rung_center(1)[2] + lad.rung_radius)
+    with pytest.raises(ValueError):
+        lad.rung_center(6)
+
+
+def test_ladder_is_built_in_the_plant_with_line_contact_rungs():
+    """Round rungs collide as a row of short cylinders: a sole resting across one gets several
+    contact points along the rung (a line), not the single point of one long cylinder."""
+    robot = wbc.load_robot("talos")
+    plant = PyBulletPlant(robot)
+    try:
+        lad = LadderGeometry(n_rungs=3, spacing=0.25, x_base=0.3, width=0.9).build(plant)
+        assert len(lad.rung_ids) == 3 and len(lad.rail_ids) == 2
+        assert lad.rung_of_body(lad.rung_ids[1]) == 2
+        shapes = plant.client.getCollisionShapeData(lad.rung_ids[0], -1)
+        assert len(shapes) > 8
+        # drop a box "sole" 1 mm into rung 1: the contact points spread along the rung
+        import pybullet as pb
+
+        c = plant.client
+        col = c.createCollisionShape(pb.GEOM_BOX, halfExtents=[0.1, 0.065, 0.01])
+        top = lad.rung_top(1)
+        box = c.createMultiBody(baseMass=1.0, baseCollisionShapeIndex=col, basePosition=[top[0], 0.0, top[2] + 0.009])
+        c.performCollisionDetection()
+        ys = [p[5][1] for p in c.getContactPoints(box, lad.rung_ids[0])]
+        assert len(ys) >= 3 and max(ys) - min(ys) > 0.08
+    finally:
+        plant.close()
+
+
+def test_behaviour_is_registered_for_the_cli():
+    assert BEHAVIOURS["ladder"] is Ladder
+
+
+# ---------------------------------------------------------------- the plan (fast)
+@pytest.fixture(scope="module")
+def talos_ladder():
+    return Ladder(wbc.load_robot("talos"), rungs=2)
+
+
+def test_key_postures_reach_their_rungs(talos_ladder):
+    """Every key posture puts the contact frames on their rungs (IK, contacts as equalities)."""
+    beh = talos_ladder
+    assert len(beh.plan.keys) == 1 + 10 * 2
+    worst = max(k.residual for k in beh.plan.keys)
+    assert worst < 0.015, [round(k.residual, 3) for k in beh.plan.keys]
+    # one limb moves at a time: every swing phase leaves three contacts
+    for ph in beh.plan.phases:
+        if ph.kind in ("foot", "hand"):
+            assert ph.to_rung == ph.from_rung + 1
+
+
+def test_key_postures_are_statically_feasible_with_a_limb_off(talos_ladder):
+    """The static contact-force distribution the controller is given exists for every key
+    posture with the moving limb off: it balances gravity, holds the contact conditions and
+    needs no joint beyond its torque limit."""
+    beh = talos_ladder
+    robot = beh.robot
+    for ph in beh.plan.phases:
+        drop = f"{ph.kind}:{ph.limb}" if ph.kind != "move" else None
+        for key in (ph.key_from, ph.key_to):
+            forces = beh.static_forces(key, drop)
+            assert forces, (ph.label, key)
+            cs = beh._key_contacts(key, drop)
+            robot.update(beh.plan.keys[key].q, np.zeros(robot.nv))
+            f = np.concatenate([forces[c.name] for c in cs])
+            J = np.vstack([c.jacobian(robot) for c in cs])
+            tau = robot.g[6:] + J.T[6:] @ f
+            assert np.allclose(J.T[:6] @ f, -robot.g[:6], atol=1e-3)
+            assert np.all(np.abs(tau) <= robot.torque_limits * (1 + 1e-3) + 1e-6), ph.label
+            for c in cs:
+                assert c.satisfied(forces[c.name], tol=1e-3), (ph.label, c.name)
+
+
+# ---------------------------------------------------------------- one climbing cycle
+@pytest.fixture(scope="module")
+def one_rung():
+    beh = Ladder(wbc.load_robot("talos"), rungs=1)  # DAQP by default: the same run in every process
+    metrics = Runner(beh, RunConfig(duration=beh.duration, quiet=True)).run()
+    return beh, metrics
+
+
+def test_talos_climbs_one_rung_without_falling(one_rung):
+    beh, m = one_rung
+    assert not m["fell"], m.get("first_failures")
+    assert m["phases_completed"] == m["phases_planned"] == 10
+    assert m["rungs_climbed"] == 1
+    assert m["feet_rungs_at_end"]["plant"] == {"left": [1], "right": [1]}
+    assert m["hand_rungs_at_end"] == {"left": beh.params["hands_above"] + 1, "right": beh.params["hands_above"] + 1}
+    # the CoM rose by about one rung
+    assert m["com_rise_m"] == pytest.approx(beh.ladder.rise, abs=0.04)
+
+
+def test_feet_stay_on_their_rungs(one_rung):
+    """Touch-downs land on the rung, the soles do not slide off it and stay loaded (measured in
+    the plant; the 1st percentile ignores single-step contact spikes)."""
+    _, m = one_rung
+    touchdowns = [e for e in m["events"] if e["event"] == "touchdown"]
+    assert len(touchdowns) == 2 and all(e["error_m"] < 0.02 for e in touchdowns)
+    for side in ("left", "right"):
+        c = m["contacts"][f"{side}_rung_foot"]
+        assert c["max_slip_m"] < 0.04, (side, c)
+        entry = m["rung_foot_contacts"][f"{side}_rung_foot"]
+        meas = entry["p1_margins_meas"]
+        assert meas["normal"] > 0.0, (side, meas)  # n > f_min 99 % of the time
+        # margins use the controller's μ (0.6); the rung's is the plant's (0.8): no sliding
+        assert meas["friction_use_p99"] * entry["mu"] / m["ladder"]["friction"] < 1.0, (side, meas)
+
+
+def test_grip_forces_within_their_bounds(one_rung):
+    beh, m = one_rung
+    for side in ("left", "right"):
+        g = m["grip"][f"{side}_hand"]
+        assert g["max_force_pred_n"] <= g["bound_force_n"] * (1 + 1e-6)
+        assert g["max_moment_pred_nm"] <= g["bound_moment_nm"] * (1 + 1e-6)
+        # measured through the grasp constraint in the plant: within the bound but for impacts
+        # (a few single steps at touch-downs and grasps)
+        assert g["p99_force_meas_n"] <= g["bound_force_n"]
+        assert g["steps_over_bound_meas"] < 20
+    grasps = [e for e in m["events"] if e["event"] == "grasp"]
+    assert len(grasps) == 2 and all(e["error_m"] < 2 * beh.grasp_tolerance for e in grasps)
+
+
+def test_predicted_foot_forces_hold_their_exact_conditions(one_rung):
+    """Every force the controller commanded on a foot (sole on the ground, line contact on a
+    rung) is inside its exact Fig. 2 conditions; measured in the plant, the feet stay loaded
+    and do not slide (friction use against the plant's μ below 1)."""
+    _, m = one_rung
+    cc = m["contact_conditions"]
+    assert cc["all_predicted_inside"], cc
+    assert set(cc["per_contact"]) == {"left_foot", "right_foot", "left_rung_foot", "right_rung_foot"}
+    assert cc["max_friction_use_pred"] <= 1.0 + 1e-6
+    assert cc["min_normal_pred_n"] >= 10.0 - 1e-3  # f_min
+    for name, e in cc["per_contact"].items():
+        assert e["p1_normal_meas_n"] > 10.0, (name, e)
+        assert e["p99_friction_use_meas"] < 1.0, (name, e)
+
+
+def test_line_contact_margins_are_reported(one_rung):
+    _, m = one_rung
+    assert set(m["line_contacts"]) == {"left_rung_foot", "right_rung_foot"}
+    for name in m["line_contacts"]:
+        entry = m["rung_foot_contacts"][name]
+        assert entry["kind"] == "line"
+        pred = entry["min_margins_pred"]
+        for key in ("normal", "friction", "cop_y", "torsion"):
+            assert key in pred and key in entry["min_margins_meas"]
+            assert pred[key] > -1e-3, (name, key, pred[key])  # the QP keeps the exact conditions
+        assert pred["max_friction_use"] < 1.0
+        assert "p1_margins_meas" in entry and "max_abs_My_meas_nm" in entry
+    assert m["incline_deg"] == 90.0
+
+
+# ---------------------------------------------------------------- CLI
+def test_cli_writes_the_ladder_outputs(tmp_path):
+    out = tmp_path / "ladder"
+    code = main(["ladder", "--robot", "talos", "--rungs", "1", "--duration", "0.3", "--out", str(out), "--quiet"])
+    assert code == 0
+    metrics = json.loads((out / "metrics.json").read_text())
+    for key in ("fell", "rungs_climbed", "max_friction_use", "min_normal_force_n", "grip", "line_contacts",
+                "rung_foot_contacts", "incline_deg", "controller_time_us"):
+        assert key in metrics
+    for name in ("ladder.png", "com.png", "contacts.png"):
+        assert (out / name).stat().st_size > 10_000
+    log = np.load(out / "log.npz")
+    assert log["left_hand/f_meas"].shape == (300, 6)
