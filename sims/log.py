@@ -6,7 +6,10 @@ Keys (N = number of control steps): ``t`` (N,), ``q`` (N, nq), ``v`` (N, nv), ``
 ``c/pos`` (N, 3) world position of the frame, ``c/rot`` (N, 3, 3), ``c/active`` (N,) whether
 the controller uses the contact, ``c/f_pred`` (N, 6) predicted wrench [F; M] and
 ``c/f_meas`` (N, 6) wrench measured in the plant, both robot-on-environment (the paper's
-sign: F_z < 0 when pressing) in the contact frame; ``c/activation`` (N,).
+sign: F_z < 0 when pressing) in the contact frame; ``c/activation`` (N,). The loop keeps the
+plant's raw contact points of each step and :meth:`RunLog.finish` sums them into ``f_meas``
+(the same numbers as ``plant.contact_wrench`` at that step, computed after the run so that
+the control loop does no logging arithmetic it does not need).
 Controller: ``qp_ok``, ``fallback``, ``relaxed`` (N,) bools, ``ctrl_us`` (N,) step time,
 ``min_margin`` (N,), ``res/<task>`` (N,) task residual norms. Behaviours add their own keys
 through ``extra_log`` (e.g. ``ref/<name>``).
@@ -27,6 +30,8 @@ class RunLog:
         self.contact_names = [name for name, _ in behaviour.tracked_contacts()]
         self.task_names: list[str] = []
         self.failures: list[tuple[float, str]] = []  # (t, status message) of failed steps
+        self._snapshots: list = []  # per step, the plant's raw contact points (see finish)
+        self._masks = None
 
     def record(self, t, q, v, res, plant, beh) -> None:
         robot = beh.robot
@@ -57,8 +62,11 @@ class RunLog:
             if c is not None:
                 pred[list(c.rows)] = res.forces[c.name]
             r[keys[4]].append(pred)
-            # the plant reports the wrench ON the robot; the log uses the paper's sign
-            r[keys[5]].append(-plant.contact_wrench(frame, M))
+        # the measured wrenches are computed by finish() from this step's raw contact points
+        # (the plant's fresh arrays, kept by reference): no wrench arithmetic in the loop
+        self._snapshots.append(plant.contact_snapshot())
+        if self._masks is None:
+            self._masks = [plant.link_mask(frame) for _, frame, _, _ in self._tracked_rows]
         for name, val in st.task_residuals.items():
             if name not in self.task_names:
                 self.task_names.append(name)
@@ -74,13 +82,31 @@ class RunLog:
         """(name, frame, frame id, log keys) of the tracked contacts, resolved once per list."""
         tracked = tuple(beh.tracked_contacts())
         if getattr(self, "_tracked_for", None) != tracked:
+            if getattr(self, "_tracked_for", None) is not None:
+                raise ValueError(f"{beh.name}: tracked_contacts() changed during the run ({self._tracked_for} → {tracked}); "
+                                 "the log needs one fixed list")
             self._tracked_rows = [(name, frame, robot.frame_id(frame),
                                    tuple(f"{name}/{k}" for k in ("pos", "rot", "active", "activation", "f_pred", "f_meas")))
                                   for name, frame in tracked]
             self._tracked_for = tracked
         return self._tracked_rows
 
+    def _measured_wrenches(self) -> None:
+        """``<contact>/f_meas``: per step, the plant's contact points on each tracked frame's
+        rigid body summed into a wrench at the frame (its logged pos/rot), robot on the
+        environment (the plant reports forces ON the robot: sign flipped, the paper's)."""
+        from .plant import wrench_at
+
+        r = self.rows
+        if not self._snapshots or self._masks is None:
+            return
+        for (name, _, _, keys), mask in zip(self._tracked_rows, self._masks):
+            pos, rot = r[keys[0]], r[keys[1]]
+            r[keys[5]] = [-wrench_at(P, F, mask[li + 1], p, R) for (li, P, F), p, R in zip(self._snapshots, pos, rot)]
+        self._snapshots = []
+
     def finish(self) -> None:
+        self._measured_wrenches()
         n = len(self.rows["t"])
         self.data = {}
         for k, vals in self.rows.items():

@@ -40,6 +40,7 @@ from __future__ import annotations
 
 import contextlib
 import difflib
+import math
 import os
 import sys
 import tempfile
@@ -207,6 +208,23 @@ class _LinkRef:
     name: str
     index: int  # PyBullet link index, -1 = base
     offset: pin.SE3  # the named frame in the URDF link frame (identity for URDF links)
+
+
+def wrench_at(P: np.ndarray, F: np.ndarray, keep: np.ndarray, origin: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """Σ of the point forces ``F[keep]`` (world) applied at ``P[keep]`` as a wrench ``[f; m]``
+    about ``origin``, in the axes of the rotation ``R`` (world ← frame)."""
+    if not keep.any():
+        return np.zeros(6)
+    P = P[keep] - origin
+    F = F[keep]
+    f = F.sum(axis=0)
+    # Σ r × F, written out: np.cross costs ~40 µs a call on small arrays
+    m = np.array([
+        np.dot(P[:, 1], F[:, 2]) - np.dot(P[:, 2], F[:, 1]),
+        np.dot(P[:, 2], F[:, 0]) - np.dot(P[:, 0], F[:, 2]),
+        np.dot(P[:, 0], F[:, 1]) - np.dot(P[:, 1], F[:, 0]),
+    ])
+    return np.concatenate([R.T @ f, R.T @ m])
 
 
 class PyBulletPlant:
@@ -517,7 +535,7 @@ class PyBulletPlant:
         if tau.ndim != 1 or tau.shape[0] != k:
             raise DimensionError(f"tau_k must be a vector of size k = {k} "
                                  f"(robot.actuated_joint_names order), got shape {tau.shape}")
-        if not np.all(np.isfinite(tau)):
+        if not math.isfinite(tau @ tau) and not np.all(np.isfinite(tau)):  # the dot: one call when fine
             bad = np.flatnonzero(~np.isfinite(tau))
             names = [self.robot.actuated_joint_names[i] for i in bad[:5]]
             raise NonFiniteError(f"tau_k has NaN or inf at indices {bad.tolist()} ({', '.join(names)}); "
@@ -532,7 +550,8 @@ class PyBulletPlant:
         c.stepSimulation()
         self.n_steps += 1
         self.time = self.n_steps * self.dt  # no drift from summing dt
-        self._pushes = [p for p in self._pushes if self.time < p.start + p.duration - eps]
+        if self._pushes:
+            self._pushes = [p for p in self._pushes if self.time < p.start + p.duration - eps]
 
     def add_push(self, link: str, force_world, duration: float, start: float | None = None) -> Push:
         """Apply ``force_world`` (N, world frame) at the origin of ``link`` (URDF link or a
@@ -618,20 +637,19 @@ class PyBulletPlant:
         ref = self._link(link)
         M = self.link_origin(ref) if frame_placement is None else frame_placement
         li, P, _, _, F = self._contact_arrays()
-        keep = self._cluster_mask(ref.index)[li + 1]
-        R = M.rotation
-        if not keep.any():
-            return np.zeros(6)
-        P = P[keep] - M.translation
-        F = F[keep]
-        f = F.sum(axis=0)
-        # Σ r × F, written out: np.cross costs ~40 µs a call on small arrays
-        m = np.array([
-            np.dot(P[:, 1], F[:, 2]) - np.dot(P[:, 2], F[:, 1]),
-            np.dot(P[:, 2], F[:, 0]) - np.dot(P[:, 0], F[:, 2]),
-            np.dot(P[:, 0], F[:, 1]) - np.dot(P[:, 1], F[:, 0]),
-        ])
-        return np.concatenate([R.T @ f, R.T @ m])
+        return wrench_at(P, F, self._cluster_mask(ref.index)[li + 1], M.translation, M.rotation)
+
+    def contact_snapshot(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """This step's raw contact points: (robot link index (n,), point on the environment
+        (n, 3), total force ON the robot (n, 3)), world frame; fresh arrays every step, so a
+        logger may keep them and compute wrenches later (:func:`wrench_at`)."""
+        li, P, _, _, F = self._contact_arrays()
+        return li, P, F
+
+    def link_mask(self, link) -> np.ndarray:
+        """Boolean lookup over PyBullet link index + 1 (the base is 0): True on the links of the
+        rigid body of ``link`` (the links welded to it), the ones :meth:`contact_wrench` sums."""
+        return self._cluster_mask(self._link(link).index)
 
     def total_contact_force(self) -> np.ndarray:
         """Sum of all environment contact forces on the robot (world, N)."""

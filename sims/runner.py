@@ -95,12 +95,18 @@ class Runner:
         gc.freeze()
         wall0 = time.perf_counter()
         next_report = 0.1
+        pc = time.perf_counter
+        loop = np.zeros(5)  # seconds in: state read, behaviour, controller, logging, plant step
         for i in range(n_steps):
             t = i * cfg.dt
             if i % cfg.control_period == 0:
+                t0 = pc()
                 q, v = plant.state()
+                t1 = pc()
                 beh.update(t, q, v, plant)
+                t2 = pc()
                 res = beh.controller.compute(q, v)
+                t3 = pc()
                 tau = res.tau
                 if not np.all(np.isfinite(tau)):  # never reached: controllers fall back first
                     raise WbcError(f"non-finite torque at t={t:.3f}s")
@@ -109,7 +115,11 @@ class Runner:
                     fell_at = t
                     if cfg.stop_on_fall:
                         break
+                t4 = pc()
+                loop[:4] += (t1 - t0, t2 - t1, t3 - t2, t4 - t3)
+            t5 = pc()
             plant.step(tau)
+            loop[4] += pc() - t5
             if recorder is not None and i % frame_every == 0:
                 recorder.add(plant.render(*cfg.video_size, target=beh.camera_target(plant)))
             if cfg.realtime:
@@ -126,6 +136,10 @@ class Runner:
         log.finish()
         self.log = log
         metrics = beh.metrics(log, fell=fell_at is not None, fell_at=fell_at, wall_time=wall)
+        n_done = max(1, len(log.rows["t"]))
+        # mean wall time per control step of each part of the loop (what the real-time factor is made of)
+        metrics["loop_time_us"] = {k: float(x / n_done * 1e6) for k, x in
+                                   zip(("state", "behaviour", "controller", "logging", "plant_step"), loop)}
         if recorder is not None:
             recorder.close()
         if cfg.out is not None:

@@ -365,3 +365,28 @@ def test_fixed_base_model(robots):
     _, v_next = plant.state()
     a_ref = pin.aba(model, data, q, v, robot.S.T @ tau)
     assert np.linalg.norm((v_next - v) / plant.dt - a_ref) <= 1e-2 * np.linalg.norm(a_ref)
+
+
+def test_logged_wrenches_equal_the_plant_at_each_step(robots):
+    """The run log computes ``<contact>/f_meas`` after the run from each step's raw contact
+    points: it must equal ``-plant.contact_wrench(frame, placement)`` read during that step."""
+    from sims.behaviours import BEHAVIOURS
+    from sims.runner import RunConfig, Runner
+
+    robot = wbc.load_robot("talos")
+    seen = []
+
+    class Probe(BEHAVIOURS["stand"]):
+        def update(self, t, q, v, plant):
+            super().update(t, q, v, plant)
+            self.robot.update(q, v)
+            seen.append([-plant.contact_wrench(f, self.robot.frame_placement(f)) for _, f in self.tracked_contacts()])
+
+    run = Runner(Probe(robot), RunConfig(duration=0.15, quiet=True))
+    run.run()
+    names = [n for n, _ in run.behaviour.tracked_contacts()]
+    for k, name in enumerate(names):
+        logged = run.log[f"{name}/f_meas"]
+        ref = np.array([s[k] for s in seen])
+        assert logged.shape == ref.shape and np.abs(ref[:, 2]).max() > 100.0  # the feet carry the robot
+        np.testing.assert_allclose(logged, ref, rtol=1e-12, atol=1e-9)
