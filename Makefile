@@ -1,7 +1,7 @@
 # The two commands of the README. PYTHON may point at a virtualenv's interpreter.
 PYTHON ?= python3
 
-.PHONY: demo test install bench
+.PHONY: demo test install bench results
 
 install:
 	$(PYTHON) -m pip install -q -e ".[test]"
@@ -14,3 +14,16 @@ test: install
 
 bench: install
 	$(PYTHON) -m wbc.bench --json runs/bench.json
+
+# The README's results table: every demo run of the table into runs/final/, then the table.
+FINAL = runs/final
+results: install
+	$(PYTHON) -m sims stand --robot talos --duration 7 --push torso_2_link:150,0,0:0.1:1.0 --push torso_2_link:0,150,0:0.1:4.0 --out $(FINAL)/stand --quiet
+	$(PYTHON) -m sims stand --robot g1 --duration 3 --out $(FINAL)/stand_g1 --quiet
+	$(PYTHON) -m sims walk --robot talos --steps 10 --step-length 0.2 --out $(FINAL)/walk --quiet
+	$(PYTHON) -m sims walk --robot talos --steps 10 --step-length 0.2 --push torso_2_link:0,60,0:0.2:4.4 --out $(FINAL)/walk_push --quiet
+	$(PYTHON) -m sims walk --robot talos --steps 8 --step-length 0.1 --turn 90 --out $(FINAL)/walk_turn --quiet
+	$(PYTHON) -m sims walk --robot g1 --steps 10 --out $(FINAL)/walk_g1 --quiet
+	$(PYTHON) -m sims jump --robot talos --height 0.05 --out $(FINAL)/jump --quiet
+	$(PYTHON) -m sims window --robot talos --force 20 --out $(FINAL)/window --quiet
+	$(PYTHON) -m sims.report $(FINAL)/stand $(FINAL)/stand_g1 $(FINAL)/walk $(FINAL)/walk_push $(FINAL)/walk_turn $(FINAL)/walk_g1 $(FINAL)/jump $(FINAL)/window

@@ -232,6 +232,18 @@ def format_table(result: dict) -> str:
     return "\n".join(lines)
 
 
+def markdown_table(result: dict) -> str:
+    """The README's table: case, controller, median, p95 and the main parts (µs)."""
+    cols = [("model_update", "model update"), ("matrices", "matrices"), ("solve", "solve")]
+    lines = ["| case | controller | median | p95 | " + " | ".join(c[1] for c in cols) + " |",
+             "|---|---|---|---|" + "---|" * len(cols)]
+    for case, res in result["cases"].items():
+        for ctrl, r in res.items():
+            parts = " | ".join(str(round(r["parts"][c]["median_us"])) if c in r["parts"] else "-" for c, _ in cols)
+            lines.append(f"| {case} | {ctrl} | {r['median_us']:.0f} | {r['p95_us']:.0f} | {parts} |")
+    return "\n".join(lines)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m wbc.bench", description=__doc__.split("\n")[0])
     ap.add_argument("--json", metavar="FILE", help="write the results as JSON")
@@ -242,7 +254,12 @@ def main(argv=None) -> int:
     ap.add_argument("--no-hard", action="store_true", help="skip the hard-task QP variants")
     ap.add_argument("--repeat", type=int, default=1,
                     help="runs per controller, the one with the lowest median kept (for a shared machine)")
+    ap.add_argument("--markdown", metavar="JSON", help="print the README table of an earlier --json FILE and exit")
     args = ap.parse_args(argv)
+    if args.markdown:
+        with open(args.markdown) as f:
+            print(markdown_table(json.load(f)))
+        return 0
     cases = [c for c in args.cases.split(",") if c]
     for c in cases:
         if c not in CASES:

@@ -1,0 +1,28 @@
+"""The benchmark's command line and output format (a few steps: timing itself is measured by
+``python -m wbc.bench``, never asserted in a test)."""
+
+from __future__ import annotations
+
+import json
+
+from wbc import bench
+
+
+def test_bench_writes_the_documented_json_and_markdown(tmp_path, capsys):
+    out = tmp_path / "bench.json"
+    assert bench.main(["--steps", "20", "--warmup", "5", "--cases", "double_support,single_support",
+                       "--backends", "proxsuite", "--no-hard", "--json", str(out)]) == 0
+    result = json.loads(out.read_text())
+    assert {"cpu", "cores", "packages"} <= set(result["machine"])
+    for case in ("double_support", "single_support"):
+        for ctrl in ("closed_form", "qp_proxsuite"):
+            r = result["cases"][case][ctrl]
+            assert 0 < r["median_us"] <= r["p95_us"] <= r["max_us"]
+            assert {"model_update", "matrices", "solve", "report"} <= set(r["parts"])
+            assert r["ok_fraction"] == 1.0 and r["fallback_steps"] == 0
+        assert "qp_setup" in result["cases"][case]["qp_proxsuite"]["parts"]
+    capsys.readouterr()
+    assert bench.main(["--markdown", str(out)]) == 0
+    table = capsys.readouterr().out.splitlines()
+    assert table[0].startswith("| case | controller | median | p95 |") and len(table) == 2 + 4
+    assert table[2].startswith("| double_support | closed_form | ")
