@@ -373,6 +373,44 @@ def test_joint_limits_bound_the_acceleration(robot):
     assert lim.qdd[iv] == pytest.approx(bound, rel=1e-3)
 
 
+@pytest.mark.parametrize("solver", ["proxsuite", "daqp", "osqp"])
+def test_joint_limits_two_sided_with_every_backend(robot, solver):
+    """Joint-limit bounds are two-sided rows (l ≤ C τ ≤ u) for the back-ends: the upper bound
+    binds one joint pushed toward its upper limit, the lower bound another pushed toward its
+    lower limit, every back-end gives the same torque, and ProxSuite solves it itself in a few
+    iterations (a row and its negation next to the torque box stalled it for 1000+ iterations
+    and left every such step to DAQP's second opinion)."""
+    contacts = [foot_contact(robot, "left"), foot_contact(robot, "right")]
+    q = robot.q_reference()
+    v = np.zeros(robot.nv)
+    target = q.copy()
+    dofs = {}
+    for name, side in (("arm_left_4_joint", "upper"), ("arm_right_2_joint", "lower")):
+        j = robot.model.getJointId(name)
+        iq, iv = robot.model.joints[j].idx_q, robot.model.joints[j].idx_v
+        lo, hi = robot.model.lowerPositionLimit[iq], robot.model.upperPositionLimit[iq]
+        q[iq] = hi - 0.01 if side == "upper" else lo + 0.01
+        target[iq] = hi + 0.5 if side == "upper" else lo - 0.5
+        dofs[name] = (iv, side, 2 * ((hi if side == "upper" else lo) - q[iq]) / 0.05**2)
+    robot.update(q, v)
+    tasks = [ComTask(robot.com.copy(), kp=50.0), PostureTask(robot, target, kp=100.0, weight=1e-2)]
+    ctrl = wbc.QPController(robot, contacts, tasks, solver=solver, joint_limits=True, limit_horizon=0.05)
+    res = ctrl.compute(q, v)
+    assert res.status.ok, res.status.message
+    for name, (iv, side, bound) in dofs.items():
+        if side == "upper":
+            assert res.qdd[iv] <= bound + 1e-4 * abs(bound) and res.qdd[iv] == pytest.approx(bound, rel=1e-3)
+        else:
+            assert res.qdd[iv] >= bound - 1e-4 * abs(bound) and res.qdd[iv] == pytest.approx(bound, rel=1e-3)
+    ref = wbc.QPController(robot, contacts, tasks, solver="daqp", joint_limits=True, limit_horizon=0.05).compute(q, v)
+    if solver == "osqp":  # ADMM resolves the motion, not the near-flat internal-force directions
+        assert np.linalg.norm(res.qdd - ref.qdd) < 1e-3 * np.linalg.norm(ref.qdd)
+    else:
+        assert np.linalg.norm(res.tau - ref.tau) < 1e-4 * np.linalg.norm(ref.tau)
+    if solver == "proxsuite":
+        assert res.status.qp_status == "PROXQP_SOLVED" and res.status.iterations < 50
+
+
 def test_bad_parameters_are_reported(robot):
     contacts = [foot_contact(robot, "left")]
     with pytest.raises(wbc.WbcError):

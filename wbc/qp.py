@@ -100,7 +100,7 @@ class QPController(Controller):
 
     After :meth:`compute`: ``last_result`` (the :class:`ControlResult`), ``last_tau`` (the last
     torque that solved the QP) and, after a failed solve, ``last_failed_qp`` (the scaled
-    (H, g, A, b, C, u, lb, ub) the back-end rejected, for post-mortem inspection).
+    (H, g, A, b, C, l, u, lb, ub) the back-end rejected, for post-mortem inspection).
     """
 
     solver_name = "proxsuite"
@@ -150,6 +150,7 @@ class QPController(Controller):
         self._wcache: dict = {}
         self._W = None
         self._trace_W = 0.0
+        self._ineq = None
 
     def _backend(self, key):
         b = self._backends.get(key)
@@ -203,11 +204,16 @@ class QPController(Controller):
         return res
 
     def _call(self, key, H, g, A, b, C, u, lb, ub):
+        """One back-end solve; ``C``'s lower bounds are this step's (``_inequalities``) when
+        ``C`` is this step's matrix, −∞ otherwise."""
+        ineq = self._ineq
+        l = ineq[1] if ineq is not None and C is ineq[0] else None
         t = time.perf_counter()
-        sol = self._backend(key).solve(H, g, A, b, C, u, lb, ub)
+        sol = self._backend(key).solve(H, g, A, b, C, u, lb, ub, l=l)
         self._qp_time += time.perf_counter() - t
         if not sol.ok:
-            self.last_failed_qp = {"H": H, "g": g, "A": A, "b": b, "C": C, "u": u, "lb": lb, "ub": ub, "status": sol.status}
+            self.last_failed_qp = {"H": H, "g": g, "A": A, "b": b, "C": C, "l": l, "u": u, "lb": lb, "ub": ub,
+                                   "status": sol.status}
         return sol
 
     # ---------------------------------------------------------------- pieces
@@ -238,8 +244,8 @@ class QPController(Controller):
             h = self.limit_horizon
             qj = robot.q[7:] if robot.floating_base else robot.q
             vj = robot.v[idx]
-            lo = np.full(len(idx), -1e6)
-            hi = np.full(len(idx), 1e6)
+            lo = np.full(len(idx), -INF)
+            hi = np.full(len(idx), INF)
             if self.joint_limits:
                 qmin = robot.model.lowerPositionLimit[-len(idx):]
                 qmax = robot.model.upperPositionLimit[-len(idx):]
@@ -250,18 +256,27 @@ class QPController(Controller):
                 lo = np.maximum(lo, (-vmax - vj) / h)
                 hi = np.minimum(hi, (vmax - vj) / h)
             lo = np.minimum(lo, hi)
-            MSa = prob.MS[idx]
             q0 = prob.cd.qdd0[idx]
-            rows += [MSa, -MSa]
-            rhs += [hi - q0, -(lo - q0)]
+            # two-sided rows lo ≤ q̈ ≤ hi (the back-ends' l ≤ C τ ≤ u), not a row and its
+            # negation: with the torque box, ProxSuite stalls on such pairs (1000+ iterations
+            # on problems where no inequality is active; DAQP solves them at once)
+            n_contact = len(rhs[0]) if rhs else 0
+            rows.append(prob.MS[getattr(robot, "actuated_index", idx)])  # a view when contiguous
+            rhs.append(hi - q0)
+            lower = np.concatenate([np.full(n_contact, -INF), lo - q0])
+        else:
+            lower = None
         if not rows:
-            return np.zeros((0, self.robot.k)), np.zeros(0)
-        if len(rows) == 1:
+            C, u = np.zeros((0, self.robot.k)), np.zeros(0)
+        elif len(rows) == 1:
             C, u = rows[0], rhs[0]
         else:
             C, u = np.concatenate(rows), np.concatenate(rhs)
-        if not u.max() < INF:  # an f_max = inf bound (or NaN: left for the solver to reject)
+        if len(u) and not u.max() < INF:  # an f_max = inf bound (or NaN: left for the solver to reject)
             u = np.minimum(u, INF)
+        if lower is not None:
+            lower = np.maximum(lower, -INF)
+        self._ineq = (C, lower)  # the lower bounds of this step's rows, for _call
         return C, u
 
     def _objective(self, W, g0, Y, r, w, tau_b):

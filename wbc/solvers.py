@@ -2,9 +2,10 @@
 
 Problem form (ProxSuite's):
 
-    min ½ xᵀHx + gᵀx   s.t.   A x = b,   C x ≤ u,   lb ≤ x ≤ ub
+    min ½ xᵀHx + gᵀx   s.t.   A x = b,   l ≤ C x ≤ u,   lb ≤ x ≤ ub
 
-(``lb``/``ub`` may be ``None``: no box). Every back-end keeps one solver object per problem
+(``lb``/``ub`` may be ``None``: no box; ``l`` is the keyword ``l=``, ``None`` for −∞: two-sided
+rows instead of a row and its negation, which stall ProxSuite next to a box). Every back-end keeps one solver object per problem
 shape and, from one call to the next, only updates the numbers and warm-starts from the
 previous solution (a control loop solves a slowly changing problem 1000 times a second):
 
@@ -107,9 +108,10 @@ class ProxSuiteBackend:
         self._qp = None
         self._shape = None
         self._l = None
+        self._has_l = False
         self._calls = 0
 
-    def _create(self, H, g, A, b, C, u, lb, ub):
+    def _create(self, H, g, A, b, C, u, lb, ub, l=None):
         px = self._px
         n, neq, nin, box = _shape(H, A, C, lb)
         qp = px.dense.QP(n, neq, nin, box)
@@ -130,10 +132,12 @@ class ProxSuiteBackend:
         st.eps_duality_gap_rel = 0.0
         st.initial_guess = px.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
         self._l = np.full(nin, -INF)
+        self._has_l = l is not None
+        lo = self._l if l is None else l
         if box:
-            qp.init(H, g, A, b, C, self._l, u, lb, ub, compute_preconditioner=True, rho=self.rho)
+            qp.init(H, g, A, b, C, lo, u, lb, ub, compute_preconditioner=True, rho=self.rho)
         else:
-            qp.init(H, g, A, b, C, self._l, u, compute_preconditioner=True, rho=self.rho)
+            qp.init(H, g, A, b, C, lo, u, compute_preconditioner=True, rho=self.rho)
         self._qp, self._shape = qp, (n, neq, nin, box)
         self._calls = 0
 
@@ -145,11 +149,11 @@ class ProxSuiteBackend:
                 self.second_opinion = None
         return self._second
 
-    def solve(self, H, g, A, b, C, u, lb, ub) -> QPSolution:
+    def solve(self, H, g, A, b, C, u, lb, ub, l=None) -> QPSolution:
         if self._failing and self._second_solver() is not None:
             # the last call failed: the exact active-set solver decides first (≈ 0.1 ms), so a
             # sustained infeasibility does not cost ProxSuite's iteration limit at every step
-            sol = self._second.solve(H, g, A, b, C, u, lb, ub)
+            sol = self._second.solve(H, g, A, b, C, u, lb, ub, l=l)
             if not sol.ok:
                 return QPSolution(None, False, f"infeasible or failed (ProxSuite earlier, {sol.status} now)", sol.iterations,
                                   infeasible=sol.infeasible)
@@ -159,15 +163,18 @@ class ProxSuiteBackend:
         shape = _shape(H, A, C, lb)
         qp = self._qp
         if qp is None or shape != self._shape:
-            self._create(H, g, A, b, C, u, lb, ub)
+            self._create(H, g, A, b, C, u, lb, ub, l)
             qp = self._qp
         else:
             self._calls += 1
             refresh = self.refresh_preconditioner > 0 and self._calls % self.refresh_preconditioner == 0
+            # l: None keeps the solver's (−∞ since creation) unless the last call had finite ones
+            lo = l if l is not None else (self._l if self._has_l else None)
+            self._has_l = l is not None
             if shape[3]:
-                qp.update(H, g, A, b, C, None, u, lb, ub, update_preconditioner=refresh)
+                qp.update(H, g, A, b, C, lo, u, lb, ub, update_preconditioner=refresh)
             else:
-                qp.update(H, g, A, b, C, None, u, update_preconditioner=refresh)
+                qp.update(H, g, A, b, C, lo, u, update_preconditioner=refresh)
         qp.solve()
         res = qp.results
         info = res.info
@@ -185,7 +192,7 @@ class ProxSuiteBackend:
             # ProxSuite proves infeasibility slowly and its detection can misfire right after
             # a contact change (touch-down with a contact ramping in, seen in the walking
             # simulation); the exact active-set solver gives the verdict, and its solution
-            sol = second.solve(H, g, A, b, C, u, lb, ub)
+            sol = second.solve(H, g, A, b, C, u, lb, ub, l=l)
             if sol.ok:
                 sol.status = f"PROXQP_SOLVED ({sol.status} after ProxSuite's {text})"
                 sol.iterations += int(info.iter)
@@ -217,7 +224,7 @@ class DAQPBackend:
         self._model = None
         self._shape = None
 
-    def solve(self, H, g, A, b, C, u, lb, ub) -> QPSolution:
+    def solve(self, H, g, A, b, C, u, lb, ub, l=None) -> QPSolution:
         shape = _shape(H, A, C, lb)
         n, neq, nin, box = shape
         nb = n if box else 0
@@ -228,7 +235,7 @@ class DAQPBackend:
             bu[:n] = ub
             bl[:n] = lb
         bu[nb : nb + nin] = np.minimum(u, 1e30)
-        bl[nb : nb + nin] = -1e30
+        bl[nb : nb + nin] = -1e30 if l is None else np.maximum(l, -1e30)
         if neq:
             bu[nb + nin :] = b
             bl[nb + nin :] = b
@@ -285,10 +292,11 @@ class OSQPBackend:
         rows = [A, C] + ([np.eye(n)] if box else [])
         return np.concatenate(rows) if len(rows) > 1 else rows[0]
 
-    def solve(self, H, g, A, b, C, u, lb, ub) -> QPSolution:
+    def solve(self, H, g, A, b, C, u, lb, ub, l=None) -> QPSolution:
         shape = _shape(H, A, C, lb)
         n, neq, nin, box = shape
-        l_all = np.concatenate([b, np.full(nin, -np.inf)] + ([lb] if box else []))
+        lo = np.full(nin, -np.inf) if l is None else np.where(l > -INF, l, -np.inf)
+        l_all = np.concatenate([b, lo] + ([lb] if box else []))
         u_all = np.concatenate([b, u] + ([ub] if box else []))
         D = self._stack(A, C, n, box)
         if self._solver is None or shape != self._shape:
@@ -367,8 +375,11 @@ class QpsolversBackend:
         self.name = solver
         self.options = options
 
-    def solve(self, H, g, A, b, C, u, lb, ub) -> QPSolution:
+    def solve(self, H, g, A, b, C, u, lb, ub, l=None) -> QPSolution:
         qs = self._qpsolvers
+        if l is not None and C.shape[0]:  # l ≤ C x as −C x ≤ −l on its finite rows
+            fin = l > -INF
+            C, u = np.concatenate([C, -C[fin]]), np.concatenate([u, -l[fin]])
         prob = qs.Problem(H, g, C if C.shape[0] else None, np.minimum(u, INF) if C.shape[0] else None,
                           A if A.shape[0] else None, b if A.shape[0] else None, lb, ub)
         try:
