@@ -281,6 +281,11 @@ class WalkingPattern:
 
     # ------------------------------------------------------------------ phases
     def _phase_index(self, t):
+        if isinstance(t, float):  # the per-step call: bisect on floats (np.clip on a scalar ≈ 10 µs)
+            t1 = self.__dict__.get("_t1_list")
+            if t1 is None:
+                t1 = self._t1_list = self._t1.tolist()
+            return min(bisect.bisect_right(t1, t), len(t1) - 1)
         return np.clip(np.searchsorted(self._t1, t, side="right"), 0, len(self._t1) - 1)
 
     def phase(self, t) -> GaitPhase:
@@ -288,7 +293,7 @@ class WalkingPattern:
         t = float(t)
         i = int(self._phase_index(t))
         kind, t0, t1, k, contact, swing = self._phases[i][:6]
-        prog = float(np.clip((t - t0) / (t1 - t0), 0.0, 1.0)) if t1 > t0 else 1.0
+        prog = min(max((t - t0) / (t1 - t0), 0.0), 1.0) if t1 > t0 else 1.0
         j = bisect.bisect_right(self._lift_all, t)
         lift = self._lift_all[j] - t if j < len(self._lift_all) else np.inf
         j = bisect.bisect_right(self._touch_all, t)
@@ -327,8 +332,8 @@ class WalkingPattern:
 
     # -------------------------------------------------------------------- ZMP
     def _zmp_ref_xy(self, t):
-        t = np.asarray(t, dtype=float)
         i = self._phase_index(t)
+        t = np.asarray(t, dtype=float)
         span = np.maximum(self._b1[i] - self._b0[i], 1e-12)
         q = _minjerk(np.clip((t - self._b0[i]) / span, 0.0, 1.0))[0]
         return self._zfrom[i] + (self._zto[i] - self._zfrom[i]) * np.asarray(q)[..., None]
