@@ -78,6 +78,17 @@ def test_key_postures_reach_their_rungs(talos_ladder):
             assert ph.to_rung == ph.from_rung + 1
 
 
+def test_inclined_plan_reaches_its_rungs_with_the_knee_behind_the_rung_above():
+    """At 75° the "inclined" design's key postures reach their rungs, and the knee bound allows
+    for the incline by what the rung above recedes (spacing·cos α), not more."""
+    beh = Ladder(wbc.load_robot("talos"), rungs=2, incline_deg=75.0)
+    assert beh.params["hands_above"] == 7
+    worst = max(k.residual for k in beh.plan.keys)
+    assert worst < 0.015, [round(k.residual, 3) for k in beh.plan.keys]
+    lean = beh.plan.knee_bound("left", 1, 0.03) - beh.plan.knee_bound("left", 1, 0.03, lean=False)
+    assert lean == pytest.approx(0.22 * math.cos(math.radians(75.0)))
+
+
 def test_key_postures_are_statically_feasible_with_a_limb_off(talos_ladder):
     """The static contact-force distribution the controller is given exists for every key
     posture with the moving limb off: it balances gravity, holds the contact conditions and

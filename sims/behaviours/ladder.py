@@ -101,8 +101,6 @@ from ..scene import Ladder as LadderGeometry
 from .base import LOADED_N, SETTLE_S, Behaviour, _quat_to_rot, base_metrics
 
 SIDES = ("left", "right")
-#: Nominal height of a knee above its sole (m), for the knee bound on inclined ladders.
-KNEE_HEIGHT = 0.35
 #: Hand grasps: weld (default) or ball joint.
 GRASPS = ("fixed", "point")
 
@@ -135,8 +133,11 @@ LADDER_DEFAULTS = {
         "t_shift": 1.2, "t_foot": 1.8, "t_rise": 2.2, "t_hand_shift": 1.0, "t_hand": 1.8, "t_centre": 0.8,
         "ramp": 0.4,
         # a ladder leaning away (tuned at 75°): the rungs above recede, the hands need fewer rungs
-        # of reach and the knee more room, so the body leans back less while a foot moves
-        "inclined": {"hands_above": 6, "d_crouch": 0.26},
+        # of reach and the knee more room, so the body leans back less while a foot moves; a
+        # shorter line under the sole keeps the centre of pressure off the line's ends: with the
+        # CoP at an end (the whole 1-hand roll moment there) the plant's sole pivots about that
+        # end (yaws by up to 30° and slides 2 cm) when a hand lets go
+        "inclined": {"hands_above": 7, "d_crouch": 0.26, "line_fraction": 0.4},
     },
 }
 
@@ -325,10 +326,12 @@ class ClimbPlan:
     def knee_bound(self, side: str, rung: int, clearance: float, lean: bool = True) -> float:
         """Largest x of the knee of a foot on ``rung`` (0: the ground): behind the ankle by
         ``clearance`` when the foot is on a rung, which keeps the shank behind the rung above on
-        a vertical ladder; an inclined ladder leans away by ``KNEE_HEIGHT``·cot α at the knee."""
+        a vertical ladder; on an inclined ladder plus the rung above's recess, spacing·cos α."""
         if rung == 0:
             return self.ladder.x_base - self.p["ankle_back"] - self.p["knee_clearance_tall"]
-        lean = KNEE_HEIGHT / math.tan(self.ladder.alpha) if lean and self.ladder.incline_deg < 89.9 else 0.0
+        # the shank passes the rung above at that rung's height, where the ladder has receded by
+        # one rung's run (spacing·cos α = 5.7 cm at 75°), not at the knee's (0.35 m·cot α, 9.4 cm)
+        lean = self.ladder.run if lean and self.ladder.incline_deg < 89.9 else 0.0
         return self.foot_target(side, rung).translation[0] - self.p["ankle_back"] - clearance + lean
 
     def hand_target(self, side: str, rung: int) -> np.ndarray:
