@@ -340,7 +340,12 @@ class WalkingPattern:
 
     def zmp_reference(self, t):
         """Reference ZMP (3,) on the ground at time t [s]."""
-        return np.append(self._zmp_ref_xy(float(t)), self.z_ground)
+        t = float(t)  # one time: plain floats (the array path costs ~10 NumPy calls on scalars)
+        i = self._phase_index(t)
+        b0, b1 = float(self._b0[i]), float(self._b1[i])
+        q = _minjerk(min(max((t - b0) / max(b1 - b0, 1e-12), 0.0), 1.0))[0]
+        z0, z1 = self._zfrom[i], self._zto[i]
+        return np.array([z0[0] + (z1[0] - z0[0]) * q, z0[1] + (z1[1] - z0[1]) * q, self.z_ground])
 
     def zmp(self, t):
         """Cart-table ZMP (3,) of the generated CoM: p = c - z_c/g c_dd."""

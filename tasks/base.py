@@ -15,6 +15,8 @@ G f_c = target.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from wbc.exceptions import DimensionError, NonFiniteError, WbcError
@@ -32,6 +34,8 @@ def _gain(name: str, value, dim: int) -> np.ndarray:
 
 
 def _vec(name: str, value, dim: int) -> np.ndarray:
+    if type(value) is np.ndarray and value.dtype == np.float64 and value.shape == (dim,) and math.isfinite(value @ value):
+        return value  # the per-step case (as np.asarray: no copy); anything else is checked below
     arr = np.asarray(value, dtype=float).reshape(-1)
     if arr.shape != (dim,):
         raise DimensionError(f"{name} must have size {dim}, got shape {np.shape(value)}")

@@ -257,3 +257,13 @@ def test_paper_mode(steps):
             nxt = steps[i].position[:2]
             d = [np.linalg.norm(wp.com(t + dt).pos[:2] - nxt) for dt in (0.0, 0.4, 0.8, 0.9, 1.0)]
             assert np.all(np.diff(d) < 0)
+
+
+def test_scalar_zmp_reference_equals_the_vectorised_one(walk):
+    """zmp_reference(t) (plain floats, once per control step) and the array path the preview
+    controller is built on give the same reference ZMP."""
+    ts = np.linspace(-0.1, walk.duration + 0.1, 997)
+    xy = walk._zmp_ref_xy(ts)
+    ref = np.array([walk.zmp_reference(t) for t in ts])
+    np.testing.assert_allclose(ref[:, :2], xy, rtol=0, atol=1e-12)
+    assert np.all(ref[:, 2] == walk.z_ground)

@@ -68,3 +68,30 @@ def test_added_frame_and_reference_postures():
     talos.update(talos.q_reference(), np.zeros(talos.nv))
     parent = talos.frame_placement("gripper_left_base_link")
     assert np.allclose(talos.frame_placement(fid).translation, (parent * pin.SE3(np.eye(3), np.array([0, 0, -0.1]))).translation)
+
+
+def test_update_skips_a_repeated_state_only(monkeypatch):
+    """update(q, v) with the values of the last call does nothing (a behaviour and its
+    controller both update at each step); new values — also written into the same arrays —
+    and force=True recompute, and so does a robot whose data was re-created (add_frame)."""
+    import pinocchio as pin
+
+    import wbc.robot as wr
+
+    robot = wbc.load_robot("talos")
+    calls = []
+    real = pin.computeAllTerms
+    monkeypatch.setattr(wr.pin, "computeAllTerms", lambda *a: (calls.append(1), real(*a))[1])
+    q, v = robot.q_reference(), np.zeros(robot.nv)
+    robot.update(q, v)
+    robot.update(q.copy(), v.copy())
+    assert len(calls) == 1
+    com = robot.com.copy()
+    q[0] += 0.1  # in place: the robot holds no stale copy
+    robot.update(q, v)
+    assert len(calls) == 2 and robot.com[0] == pytest.approx(com[0] + 0.1)
+    robot.update(q, v, force=True)
+    assert len(calls) == 3
+    robot.add_frame("probe_frame", "torso_2_link", (0.1, 0.0, 0.0))
+    robot.update(q, v)
+    assert len(calls) == 4 and robot.frame_placement("probe_frame") is not None

@@ -135,6 +135,7 @@ class Robot:
         self._Ainv = None
         self._A = None
         self._b = None
+        self._state_key = None
 
     # ----------------------------------------------------------------- description
     def _build_selection(self) -> None:
@@ -197,6 +198,7 @@ class Robot:
         frame = pin.Frame(name, pframe.parentJoint, pid, placement, pin.FrameType.OP_FRAME)
         fid = self.model.addFrame(frame, False)
         self.data = self.model.createData()
+        self._state_key = None  # the new data holds no state
         return fid
 
     def q_reference(self, name: str = "half_sitting") -> np.ndarray:
@@ -209,8 +211,12 @@ class Robot:
         return pin.neutral(self.model)
 
     # ---------------------------------------------------------------- per-state
-    def update(self, q, v) -> None:
+    def update(self, q, v, *, force: bool = False) -> None:
         """Compute all per-state quantities at (q, v), once.
+
+        A call with the same values as the last one returns at once (a behaviour and then its
+        controller both update the robot at each step); ``force=True`` recomputes, e.g. after
+        running Pinocchio algorithms on ``robot.data`` yourself.
 
         One ``computeAllTerms`` gives A (upper triangle, symmetrised when :attr:`A` is read), b + g, the joint
         Jacobians, the CoM and J_com; its internal pass leaves ``data.a`` at q̈ = 0, so the
@@ -222,6 +228,10 @@ class Robot:
             nquat = math.sqrt(q[3] * q[3] + q[4] * q[4] + q[5] * q[5] + q[6] * q[6])
             if abs(nquat - 1.0) > 1e-3:
                 raise WbcError(f"q[3:7] must be a unit quaternion (x, y, z, w), got norm {nquat:.6f}")
+        key = q.tobytes() + v.tobytes()
+        if not force and key == self._state_key:
+            return
+        self._state_key = None  # until this update has succeeded
         model, data = self.model, self.data
         pin.computeAllTerms(model, data, q, v)
         pin.updateFramePlacements(model, data)
@@ -240,6 +250,7 @@ class Robot:
         self._Ainv = None
         self._A = None
         self._b = None
+        self._state_key = key
 
     @property
     def A(self) -> np.ndarray:

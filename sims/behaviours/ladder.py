@@ -952,7 +952,9 @@ class Ladder(Behaviour):
         kp[2] *= ratio
         task.kp[:] = kp
         task.kd[:] = 2.0 * np.sqrt(kp)
-        task.set_target(pin.SE3(R, pos), np.r_[vel, 0.0, 0.0, 0.0], np.r_[acc, 0.0, 0.0, 0.0])
+        v6, a6 = np.zeros(6), np.zeros(6)  # [linear; angular] (np.r_ costs ~10 µs a call)
+        v6[:3], a6[:3] = vel, acc
+        task.set_target(pin.SE3(R, pos), v6, a6)
         self.swing_ref[f"{side}_{kind}"] = pos
 
     def _arrived(self, ph: Phase, t_local: float, plant) -> bool:

@@ -230,7 +230,10 @@ class Walk(Behaviour):
         kp = self.gains["swing"]["kp"] * ratio
         task.kp[:] = kp
         task.kd[:] = 2.0 * np.sqrt(kp)
-        task.set_target(pin.SE3(_rz(fs.yaw), pos), np.r_[vel, 0.0, 0.0, fs.yaw_rate], np.r_[acc, 0.0, 0.0, fs.yaw_acc])
+        v6, a6 = np.zeros(6), np.zeros(6)  # [linear; angular] (np.r_ costs ~10 µs a call)
+        v6[:3], v6[5] = vel, fs.yaw_rate
+        a6[:3], a6[5] = acc, fs.yaw_acc
+        task.set_target(pin.SE3(_rz(fs.yaw), pos), v6, a6)
         self._swing_ref[side] = pos
         if progress > 0.5 and self._measured_normal(plant, side) > self.touchdown_n:
             ctrl = self.controller
