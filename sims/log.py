@@ -60,13 +60,14 @@ class RunLog:
             r[keys[3]].append(c.activation if c is not None else 0.0)
             pred = np.zeros(6)
             if c is not None:
-                pred[list(c.rows)] = res.forces[c.name]
+                pred[getattr(c, "_row_index", None) or list(c.rows)] = res.forces[c.name]
             r[keys[4]].append(pred)
         # the measured wrenches are computed by finish() from this step's raw contact points
         # (the plant's fresh arrays, kept by reference): no wrench arithmetic in the loop
         self._snapshots.append(plant.contact_snapshot())
         if self._masks is None:
             self._masks = [plant.link_mask(frame) for _, frame, _, _ in self._tracked_rows]
+            self._body = plant.body
         for name, val in st.task_residuals.items():
             if name not in self.task_names:
                 self.task_names.append(name)
@@ -95,14 +96,17 @@ class RunLog:
         """``<contact>/f_meas``: per step, the plant's contact points on each tracked frame's
         rigid body summed into a wrench at the frame (its logged pos/rot), robot on the
         environment (the plant reports forces ON the robot: sign flipped, the paper's)."""
-        from .plant import wrench_at
+        from .plant import parse_contact_points, wrench_at
 
         r = self.rows
         if not self._snapshots or self._masks is None:
             return
+        # parsed arrays (5-tuple of arrays), or PyBullet's raw tuples to parse now
+        parsed = [s if len(s) == 5 and isinstance(s[0], np.ndarray) else parse_contact_points(s, self._body)
+                  for s in self._snapshots]
         for (name, _, _, keys), mask in zip(self._tracked_rows, self._masks):
             pos, rot = r[keys[0]], r[keys[1]]
-            r[keys[5]] = [-wrench_at(P, F, mask[li + 1], p, R) for (li, P, F), p, R in zip(self._snapshots, pos, rot)]
+            r[keys[5]] = [-wrench_at(P, F, mask[li + 1], p, R) for (li, P, _, _, F), p, R in zip(parsed, pos, rot)]
         self._snapshots = []
 
     def finish(self) -> None:

@@ -210,6 +210,30 @@ class _LinkRef:
     offset: pin.SE3  # the named frame in the URDF link frame (identity for URDF links)
 
 
+def parse_contact_points(points, body: int):
+    """PyBullet ``getContactPoints(bodyA=body)`` tuples → (robot link index (n,), point on the
+    environment (n, 3), normal force (n,), friction force ON the robot (n, 3), total force ON
+    the robot (n, 3)), world frame."""
+    rows = []
+    for pt in points:
+        if pt[1] == body and pt[2] != body:
+            li, sign, p_env = pt[3], 1.0, pt[6]
+        elif pt[2] == body and pt[1] != body:  # not expected with bodyA=robot
+            li, sign, p_env = pt[4], -1.0, pt[5]
+        else:
+            continue
+        rows.append((li, sign, *p_env, pt[9], *pt[7], pt[10], *pt[11], pt[12], *pt[13]))
+    if not rows:
+        z = np.zeros((0, 3))
+        return np.zeros(0, dtype=int), z, np.zeros(0), z, z
+    a = np.array(rows, dtype=float)
+    sign = a[:, 1:2]
+    fn = a[:, 5]
+    fr = sign * (a[:, 9:10] * a[:, 10:13] + a[:, 13:14] * a[:, 14:17])  # two lateral frictions
+    total = sign * (a[:, 6:9] * fn[:, None]) + fr  # contactNormalOnB × normalForce + friction
+    return a[:, 0].astype(int), a[:, 2:5], sign[:, 0] * fn, fr, total
+
+
 def wrench_at(P: np.ndarray, F: np.ndarray, keep: np.ndarray, origin: np.ndarray, R: np.ndarray) -> np.ndarray:
     """Σ of the point forces ``F[keep]`` (world) applied at ``P[keep]`` as a wrench ``[f; m]``
     about ``origin``, in the axes of the rotation ``R`` (world ← frame)."""
@@ -506,25 +530,39 @@ class PyBulletPlant:
         v = np.zeros(model.nv)
         if self.robot.floating_base:
             pos, orn = c.getBasePositionAndOrientation(self.body)
-            oMi = _se3(pos, orn)
-            oMb = oMi * self._bMi.inverse()
+            oMi = pin.XYZQUATToSE3(np.array(pos + orn))
+            iMb = self.__dict__.get("_iMb")
+            if iMb is None:
+                iMb = self._iMb = self._bMi.inverse()
+            oMb = oMi * iMb
             q[:7] = pin.SE3ToXYZQUAT(oMb)
             lin, ang = c.getBaseVelocity(self.body)
-            w_world = np.asarray(ang, float)
-            r = oMi.translation - oMb.translation
-            v_origin = np.asarray(lin, float) - np.array([  # ω × r, written out (np.cross is slow)
-                w_world[1] * r[2] - w_world[2] * r[1], w_world[2] * r[0] - w_world[0] * r[2], w_world[0] * r[1] - w_world[1] * r[0]])
-            R = oMb.rotation
-            v[0:3] = R.T @ v_origin
-            v[3:6] = R.T @ w_world
+            wx, wy, wz = ang
+            rx, ry, rz = (oMi.translation - oMb.translation).tolist()
+            # v_origin = v_com − ω × r, written out (np.cross is slow)
+            v_origin = np.array([lin[0] - (wy * rz - wz * ry), lin[1] - (wz * rx - wx * rz), lin[2] - (wx * ry - wy * rx)])
+            RT = oMb.rotation.T
+            v[0:3] = RT @ v_origin
+            v[3:6] = RT @ np.array(ang)
         states = c.getJointStates(self.body, self._pin_joint_indices)
-        for (idx_q, nq, idx_v, _), st in zip(self._pin_joints, states):
-            if nq == 1:
-                q[idx_q] = st[0]
-            else:
-                q[idx_q], q[idx_q + 1] = np.cos(st[0]), np.sin(st[0])
-            v[idx_v] = st[1]
+        sel = self.__dict__.get("_state_index")
+        if sel is None:  # 1-dof revolute/prismatic joints (nq = 1) by fancy index, the rest one by one
+            one = [k for k, jt in enumerate(self._pin_joints) if jt[1] == 1]
+            sel = self._state_index = (one, np.array([self._pin_joints[k][0] for k in one], dtype=int),
+                                       [k for k, jt in enumerate(self._pin_joints) if jt[1] != 1])
+        one, iq_one, other = sel
+        q[iq_one] = [states[k][0] for k in one]
+        for k in other:  # continuous joints: (cos, sin)
+            idx_q = self._pin_joints[k][0]
+            q[idx_q], q[idx_q + 1] = np.cos(states[k][0]), np.sin(states[k][0])
+        v[self._state_v_index()] = [st[1] for st in states]
         return q, v
+
+    def _state_v_index(self) -> np.ndarray:
+        iv = self.__dict__.get("_v_index")
+        if iv is None:
+            iv = self._v_index = np.array([jt[2] for jt in self._pin_joints], dtype=int)
+        return iv
 
     # ----------------------------------------------------------------- stepping
     def step(self, tau_k) -> None:
@@ -575,27 +613,16 @@ class PyBulletPlant:
         (link index (n,), point on the environment (n, 3), normal force (n,), friction force
         ON the robot (n, 3), total force ON the robot (n, 3)), all world frame."""
         if self._contact_cache_step != self.n_steps:
-            rows = []
-            for pt in self.client.getContactPoints(bodyA=self.body):
-                if pt[1] == self.body and pt[2] != self.body:
-                    li, sign, p_env = pt[3], 1.0, pt[6]
-                elif pt[2] == self.body and pt[1] != self.body:  # not expected with bodyA=robot
-                    li, sign, p_env = pt[4], -1.0, pt[5]
-                else:
-                    continue
-                rows.append((li, sign, *p_env, pt[9], *pt[7], pt[10], *pt[11], pt[12], *pt[13]))
-            if rows:
-                a = np.array(rows, dtype=float)
-                sign = a[:, 1:2]
-                fn = a[:, 5]
-                fr = sign * (a[:, 9:10] * a[:, 10:13] + a[:, 13:14] * a[:, 14:17])  # two lateral frictions
-                total = sign * (a[:, 6:9] * fn[:, None]) + fr  # contactNormalOnB × normalForce + friction
-                self._contact_cache = (a[:, 0].astype(int), a[:, 2:5], sign[:, 0] * fn, fr, total)
-            else:
-                z = np.zeros((0, 3))
-                self._contact_cache = (np.zeros(0, dtype=int), z, np.zeros(0), z, z)
+            self._contact_cache = parse_contact_points(self._raw_contact_points(), self.body)
             self._contact_cache_step = self.n_steps
         return self._contact_cache
+
+    def _raw_contact_points(self):
+        """PyBullet's getContactPoints for the robot, read once per simulation step."""
+        if self.__dict__.get("_raw_step") != self.n_steps:
+            self._raw_points = self.client.getContactPoints(bodyA=self.body)
+            self._raw_step = self.n_steps
+        return self._raw_points
 
     def _cluster_mask(self, index: int) -> np.ndarray:
         """Boolean lookup over link indices + 1 (the base is -1): the rigid body of ``index``."""
@@ -639,12 +666,14 @@ class PyBulletPlant:
         li, P, _, _, F = self._contact_arrays()
         return wrench_at(P, F, self._cluster_mask(ref.index)[li + 1], M.translation, M.rotation)
 
-    def contact_snapshot(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """This step's raw contact points: (robot link index (n,), point on the environment
-        (n, 3), total force ON the robot (n, 3)), world frame; fresh arrays every step, so a
-        logger may keep them and compute wrenches later (:func:`wrench_at`)."""
-        li, P, _, _, F = self._contact_arrays()
-        return li, P, F
+    def contact_snapshot(self):
+        """This step's contact points as kept by a logger: the parsed arrays (link index (n,),
+        point on the environment (n, 3), normal force, friction, total force ON the robot
+        (n, 3)) when something already read them this step, else PyBullet's own tuples (parsed
+        later by :func:`parse_contact_points` with ``plant.body``); fresh objects every step."""
+        if self._contact_cache_step == self.n_steps:
+            return self._contact_cache
+        return self._raw_contact_points()
 
     def link_mask(self, link) -> np.ndarray:
         """Boolean lookup over PyBullet link index + 1 (the base is 0): True on the links of the
