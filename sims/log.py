@@ -31,6 +31,7 @@ class RunLog:
         self.task_names: list[str] = []
         self.failures: list[tuple[float, str]] = []  # (t, status message) of failed steps
         self._snapshots: list = []  # per step, the plant's raw contact points (see finish)
+        self._res_keys: dict[str, str] = {}  # task name -> its residual's log key
         self._masks = None
 
     def record(self, t, q, v, res, plant, beh) -> None:
@@ -68,14 +69,19 @@ class RunLog:
         if self._masks is None:
             self._masks = [plant.link_mask(frame) for _, frame, _, _ in self._tracked_rows]
             self._body = plant.body
-        for name, val in st.task_residuals.items():
-            if name not in self.task_names:
+        keys = self._res_keys
+        residuals = st.task_residuals
+        for name, val in residuals.items():
+            key = keys.get(name)
+            if key is None:
                 self.task_names.append(name)
-                r[f"res/{name}"].extend([np.nan] * (len(r["t"]) - 1))
-            r[f"res/{name}"].append(val)
-        for name in self.task_names:
-            if name not in st.task_residuals:
-                r[f"res/{name}"].append(np.nan)
+                key = keys[name] = f"res/{name}"
+                r[key].extend([np.nan] * (len(r["t"]) - 1))
+            r[key].append(val)
+        if len(residuals) != len(keys):
+            for name, key in keys.items():
+                if name not in residuals:
+                    r[key].append(np.nan)
         for key, val in beh.extra_log(t).items():
             r[key].append(np.asarray(val, dtype=float))
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import gc
 import json
+import math
 import sys
 import time
 from dataclasses import dataclass, field
@@ -108,7 +109,7 @@ class Runner:
                 res = beh.controller.compute(q, v)
                 t3 = pc()
                 tau = res.tau
-                if not np.all(np.isfinite(tau)):  # never reached: controllers fall back first
+                if not math.isfinite(tau @ tau) and not np.all(np.isfinite(tau)):  # never reached: controllers fall back first
                     raise WbcError(f"non-finite torque at t={t:.3f}s")
                 log.record(t, q, v, res, plant, beh)
                 if fell_at is None and beh.fallen(q, plant):

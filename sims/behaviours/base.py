@@ -72,9 +72,9 @@ class Behaviour:
     def fallen(self, q, plant) -> bool:
         """Fallen: the base dropped below 60 % of its initial height or tilted past 45°."""
         z0 = self._q0[2] if self._q0 is not None else 1.0
-        x, y, z, w = q[3:7]
+        height, x, y, z, w = q[2:7].tolist()  # floats: NumPy scalars cost ~10× more per operation
         up = 1.0 - 2.0 * (x * x + y * y) / (x * x + y * y + z * z + w * w)  # R[2, 2]
-        return bool(q[2] < 0.6 * z0 or up < _COS_45)
+        return height < 0.6 * z0 or up < _COS_45
 
     # -------------------------------------------------------------- outputs
     def metrics(self, log, *, fell: bool, fell_at, wall_time: float) -> dict:
