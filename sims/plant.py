@@ -210,6 +210,21 @@ class _LinkRef:
     offset: pin.SE3  # the named frame in the URDF link frame (identity for URDF links)
 
 
+class _CachedClient:
+    """A ``BulletClient`` whose method lookups are made once: its ``__getattr__`` builds a new
+    ``functools.partial`` (bound to the client id) at every call, ~2–3 µs each, several times a
+    step. The bound callables never change for a connection, so the first lookup is kept."""
+
+    def __init__(self, client):
+        self.__dict__["_bullet"] = client
+
+    def __getattr__(self, name):
+        attr = getattr(self._bullet, name)
+        if callable(attr):
+            self.__dict__[name] = attr
+        return attr
+
+
 def parse_contact_points(points, body: int):
     """PyBullet ``getContactPoints(bodyA=body)`` tuples → (robot link index (n,), point on the
     environment (n, 3), normal force (n,), friction force ON the robot (n, 3), total force ON
@@ -298,7 +313,7 @@ class PyBulletPlant:
         self.static_bodies: list[int] = []
 
         with _quiet_stdout():  # PyBullet prints "argv[0]=" on every connect
-            self.client = BulletClient(connection_mode=pb.GUI if gui else pb.DIRECT)
+            self.client = _CachedClient(BulletClient(connection_mode=pb.GUI if gui else pb.DIRECT))
         c = self.client
         c.resetSimulation()
         c.setGravity(0.0, 0.0, -GRAVITY)
