@@ -93,6 +93,16 @@ def _wrap(a: float) -> float:
     return (a + np.pi) % (2.0 * np.pi) - np.pi
 
 
+def min_jerk(s: float) -> tuple[float, float, float]:
+    """10s³ − 15s⁴ + 6s⁵ and its first two derivatives (w.r.t. s), s clamped to [0, 1]
+    (a scalar profile for behaviours; :func:`_minjerk` is the unclamped, array form)."""
+    if s <= 0.0:
+        return 0.0, 0.0, 0.0
+    if s >= 1.0:
+        return 1.0, 0.0, 0.0
+    return (10 * s**3 - 15 * s**4 + 6 * s**5, 30 * s**2 - 60 * s**3 + 30 * s**4, 60 * s - 180 * s**2 + 120 * s**3)
+
+
 def _minjerk(s):
     """q(s) = 10s^3 - 15s^4 + 6s^5 and its first two s-derivatives."""
     return (s**3 * (10 - 15 * s + 6 * s**2), 30 * s**2 * (1 - s) ** 2,
@@ -265,6 +275,7 @@ class WalkingPattern:
         self._phases = ph
         self._t0 = np.array([p[1] for p in ph])
         self._t1 = np.array([p[2] for p in ph])
+        self._t1_list = self._t1.tolist()  # for the per-step (float) phase lookup
         self._zfrom = np.array([p[6][:2] for p in ph])
         self._zto = np.array([p[7][:2] for p in ph])
         # ZMP blend windows: second half of the start phase, first half of the end phase
@@ -282,10 +293,7 @@ class WalkingPattern:
     # ------------------------------------------------------------------ phases
     def _phase_index(self, t):
         if isinstance(t, float):  # the per-step call: bisect on floats (np.clip on a scalar ≈ 10 µs)
-            t1 = self.__dict__.get("_t1_list")
-            if t1 is None:
-                t1 = self._t1_list = self._t1.tolist()
-            return min(bisect.bisect_right(t1, t), len(t1) - 1)
+            return min(bisect.bisect_right(self._t1_list, t), len(self._t1_list) - 1)
         return np.clip(np.searchsorted(self._t1, t, side="right"), 0, len(self._t1) - 1)
 
     def phase(self, t) -> GaitPhase:

@@ -308,6 +308,8 @@ class PyBulletPlant:
         self.gui = bool(gui)
         self._pushes: list[Push] = []
         self._contact_cache, self._contact_cache_step = (), -1
+        self._raw_points, self._raw_step = (), -1  # getContactPoints of step _raw_step
+        self._link_cache: dict = {}  # name -> _LinkRef
         self._cluster_masks: dict = {}
         self._constraints: dict[int, dict] = {}
         self.static_bodies: list[int] = []
@@ -356,6 +358,7 @@ class PyBulletPlant:
 
         info = c.getDynamicsInfo(self.body, -1)
         self._bMi = _se3(info[3], info[4])  # base inertial frame in the URDF base frame
+        self._iMb = self._bMi.inverse()
         if not robot.floating_base:  # URDF root frame = Pinocchio's universe = world origin
             c.resetBasePositionAndOrientation(self.body, *_pose(self._bMi))
         self.reset(robot.q_reference("half_sitting") if "half_sitting" in robot.reference_postures else pin.neutral(self.model))
@@ -425,6 +428,11 @@ class PyBulletPlant:
             self._pin_joints.append((jm.idx_q, jm.nq, jm.idx_v, self.joint_index[name]))
         self.actuated_indices = [self.joint_index[n] for n in self.robot.actuated_joint_names]
         self._pin_joint_indices = [j for *_, j in self._pin_joints]
+        # state(): 1-dof joints (nq = 1) read by fancy index, continuous ones (cos, sin) one by one
+        self._one_dof = [k for k, jt in enumerate(self._pin_joints) if jt[1] == 1]
+        self._one_dof_q = np.array([self._pin_joints[k][0] for k in self._one_dof], dtype=int)
+        self._continuous = [k for k, jt in enumerate(self._pin_joints) if jt[1] != 1]
+        self._joint_v = np.array([jt[2] for jt in self._pin_joints], dtype=int)
         mapped = {b for *_, b in self._pin_joints}
         extra = [self.client.getJointInfo(self.body, j)[1].decode() for j in range(self.num_links)
                  if self._joint_type[j] != pb.JOINT_FIXED and j not in mapped]
@@ -459,12 +467,11 @@ class PyBulletPlant:
     def _link(self, name: str) -> _LinkRef:
         """A URDF link name, or a Pinocchio frame (resolved to its URDF link + offset); cached
         per name (the logger resolves each tracked frame at every step)."""
-        cache = self.__dict__.setdefault("_link_cache", {})
-        ref = cache.get(name) if isinstance(name, str) else None
+        ref = self._link_cache.get(name) if isinstance(name, str) else None
         if ref is None:
             ref = self._resolve_link(name)
             if isinstance(name, str):
-                cache[name] = ref
+                self._link_cache[name] = ref
         return ref
 
     def _resolve_link(self, name: str) -> _LinkRef:
@@ -492,7 +499,7 @@ class PyBulletPlant:
         c = self.client
         if index == -1:
             pos, orn = c.getBasePositionAndOrientation(self.body)
-            return _se3(pos, orn) * self._bMi.inverse()
+            return _se3(pos, orn) * self._iMb
         st = c.getLinkState(self.body, index, computeForwardKinematics=True)
         return _se3(st[4], st[5])
 
@@ -511,7 +518,7 @@ class PyBulletPlant:
         Pending pushes and the plant time are kept; contact forces read before the next
         :meth:`step` still refer to the previous step.
         """
-        self._contact_cache_step = -1
+        self._contact_cache_step = self._raw_step = -1
         model = self.model
         q = check_vector("q", q, model.nq).copy()
         v = np.zeros(model.nv) if v is None else check_vector("v", v, model.nv)
@@ -546,10 +553,7 @@ class PyBulletPlant:
         if self.robot.floating_base:
             pos, orn = c.getBasePositionAndOrientation(self.body)
             oMi = pin.XYZQUATToSE3(np.array(pos + orn))
-            iMb = self.__dict__.get("_iMb")
-            if iMb is None:
-                iMb = self._iMb = self._bMi.inverse()
-            oMb = oMi * iMb
+            oMb = oMi * self._iMb
             q[:7] = pin.SE3ToXYZQUAT(oMb)
             lin, ang = c.getBaseVelocity(self.body)
             wx, wy, wz = ang
@@ -560,24 +564,12 @@ class PyBulletPlant:
             v[0:3] = RT @ v_origin
             v[3:6] = RT @ np.array(ang)
         states = c.getJointStates(self.body, self._pin_joint_indices)
-        sel = self.__dict__.get("_state_index")
-        if sel is None:  # 1-dof revolute/prismatic joints (nq = 1) by fancy index, the rest one by one
-            one = [k for k, jt in enumerate(self._pin_joints) if jt[1] == 1]
-            sel = self._state_index = (one, np.array([self._pin_joints[k][0] for k in one], dtype=int),
-                                       [k for k, jt in enumerate(self._pin_joints) if jt[1] != 1])
-        one, iq_one, other = sel
-        q[iq_one] = [states[k][0] for k in one]
-        for k in other:  # continuous joints: (cos, sin)
+        q[self._one_dof_q] = [states[k][0] for k in self._one_dof]
+        for k in self._continuous:  # (cos, sin)
             idx_q = self._pin_joints[k][0]
             q[idx_q], q[idx_q + 1] = np.cos(states[k][0]), np.sin(states[k][0])
-        v[self._state_v_index()] = [st[1] for st in states]
+        v[self._joint_v] = [st[1] for st in states]
         return q, v
-
-    def _state_v_index(self) -> np.ndarray:
-        iv = self.__dict__.get("_v_index")
-        if iv is None:
-            iv = self._v_index = np.array([jt[2] for jt in self._pin_joints], dtype=int)
-        return iv
 
     # ----------------------------------------------------------------- stepping
     def step(self, tau_k) -> None:
@@ -634,7 +626,7 @@ class PyBulletPlant:
 
     def _raw_contact_points(self):
         """PyBullet's getContactPoints for the robot, read once per simulation step."""
-        if self.__dict__.get("_raw_step") != self.n_steps:
+        if self._raw_step != self.n_steps:
             self._raw_points = self.client.getContactPoints(bodyA=self.body)
             self._raw_step = self.n_steps
         return self._raw_points

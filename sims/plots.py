@@ -11,6 +11,14 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 
+def _save(fig, path) -> Path:
+    """Lay out, write (110 dpi) and close ``fig``; returns ``path``."""
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def _shade_pushes(ax, pushes):
     for p in pushes or []:
         ax.axvspan(p.start, p.start + p.duration, color="tab:red", alpha=0.15, lw=0)
@@ -35,10 +43,7 @@ def plot_standard(beh, log, out, pushes=None) -> list[Path]:
     axes[0].legend(loc="best")
     axes[0].set_title(f"{beh.robot.name} {beh.name}: centre of mass (pushes shaded)")
     axes[-1].set_xlabel("t [s]")
-    fig.tight_layout()
-    files.append(out / "com.png")
-    fig.savefig(files[-1], dpi=110)
-    plt.close(fig)
+    files.append(_save(fig, out / "com.png"))
 
     names = [n for n, _ in beh.tracked_contacts()]
     fig, axes = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
@@ -61,10 +66,7 @@ def plot_standard(beh, log, out, pushes=None) -> list[Path]:
     for ax in axes:
         _shade_pushes(ax, pushes)
         ax.grid(alpha=0.3)
-    fig.tight_layout()
-    files.append(out / "contacts.png")
-    fig.savefig(files[-1], dpi=110)
-    plt.close(fig)
+    files.append(_save(fig, out / "contacts.png"))
 
     fig, ax = plt.subplots(figsize=(6, 6))
     ax.plot(log["com"][:, 0], log["com"][:, 1], label="CoM")
@@ -77,10 +79,7 @@ def plot_standard(beh, log, out, pushes=None) -> list[Path]:
     ax.set_title("seen from above")
     ax.legend(fontsize=7)
     ax.grid(alpha=0.3)
-    fig.tight_layout()
-    files.append(out / "feet.png")
-    fig.savefig(files[-1], dpi=110)
-    plt.close(fig)
+    files.append(_save(fig, out / "feet.png"))
     return files
 
 
@@ -117,11 +116,7 @@ def plot_walk(beh, log, out) -> Path:
         ax.set_xlabel("t [s]")
         ax.set_ylabel(f"{lab} [m]")
         ax.grid(alpha=0.3)
-    fig.tight_layout()
-    path = out / "walk.png"
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, out / "walk.png")
 
 
 def plot_jump(beh, log, out) -> Path:
@@ -175,11 +170,7 @@ def plot_jump(beh, log, out) -> Path:
             ax.axvspan(t[a], t[min(b, len(t) - 1)], color="tab:orange", alpha=0.2, lw=0)
     for ax in axes:
         ax.grid(alpha=0.3)
-    fig.tight_layout()
-    path = out / "jump.png"
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, out / "jump.png")
 
 
 def plot_window(beh, log, out) -> Path:
@@ -234,11 +225,7 @@ def plot_window(beh, log, out) -> Path:
         ax.grid(alpha=0.3)
     for ax in (fig.axes[0], fig.axes[2]):
         ax.axvspan(t_walk, t_end, color="tab:red", alpha=0.07, lw=0)
-    fig.tight_layout()
-    path = out / "window.png"
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, out / "window.png")
 
 
 def plot_ladder(beh, log, out) -> Path:
@@ -294,8 +281,4 @@ def plot_ladder(beh, log, out) -> Path:
     ax.legend(fontsize=7, ncol=3, loc="upper left")
     for ax_ in axes:
         ax_.grid(alpha=0.3)
-    fig.tight_layout()
-    path = out / "ladder.png"
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, out / "ladder.png")

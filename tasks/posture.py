@@ -61,9 +61,9 @@ class PostureTask(MotionTask):
     def drift(self, robot):
         return self._zero
 
-    def desired_acceleration(self, robot, J=None) -> np.ndarray:
-        """f* = q̈_ref + K_d (q̇_ref − q̇) + K_p (q_ref − q) on the task's joints."""
-        return self.acc_ref + self.kd * (self.vel_ref - robot.v[self._sel_v]) + self.kp * self.error(robot)
+    def compute(self, robot):
+        """(J, J̇q̇ = 0, f*), with q̇ read from the joints (no product with the constant J)."""
+        return self._J, self._zero, self.desired_acceleration(robot)
 
 
 def _as_slice(idx: np.ndarray):

@@ -409,6 +409,33 @@ def test_joint_limits_two_sided_with_every_backend(robot, solver):
         assert np.linalg.norm(res.tau - ref.tau) < 1e-4 * np.linalg.norm(ref.tau)
     if solver == "proxsuite":
         assert res.status.qp_status == "PROXQP_SOLVED" and res.status.iterations < 50
+    # one two-sided row per joint, not a row and its negation
+    prob = ctrl._prepare(q, v)[0]
+    C, u, l = ctrl._inequalities(prob)
+    n_contact = prob.C.shape[0]
+    assert C.shape[0] == n_contact + robot.k and l is not None and np.all(l[:n_contact] <= -1e19)
+
+
+def test_proxsuite_solves_the_window_joint_limit_qp_itself():
+    """A QP saved from the window behaviour (scaled, joint-limit rows on, no inequality active at
+    the optimum): as two-sided rows ProxSuite solves it on its own in a few iterations and agrees
+    with DAQP; written as a row and its negation it ran to its iteration limit (1000+ inner
+    iterations) and every such step was left to DAQP's second opinion."""
+    import os
+
+    from wbc.solvers import DAQPBackend, ProxSuiteBackend
+
+    z = np.load(os.path.join(os.path.dirname(__file__), "data", "window_joint_limits_qp.npz"))
+    H, g, C, l, u, lb, ub = (z[k] for k in ("H", "g", "C", "l", "u", "lb", "ub"))
+    A, b = np.zeros((0, H.shape[0])), np.zeros(0)
+    prox = ProxSuiteBackend(second_opinion=None)
+    sol = prox.solve(H, g, A, b, C, u, lb, ub, l=l)
+    assert sol.ok and sol.iterations < 20
+    ref = DAQPBackend().solve(H, g, A, b, C, u, lb, ub, l=l)
+    assert ref.ok and np.abs(sol.x - ref.x).max() < 1e-6 * np.abs(ref.x).max()
+    finite = l > -1e19  # the same set as one-sided rows for DAQP: the same optimum
+    pair = DAQPBackend().solve(H, g, A, b, np.concatenate([C, -C[finite]]), np.concatenate([u, -l[finite]]), lb, ub)
+    assert pair.ok and np.abs(pair.x - ref.x).max() < 1e-9 * np.abs(ref.x).max()
 
 
 def test_bad_parameters_are_reported(robot):

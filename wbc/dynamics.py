@@ -32,28 +32,24 @@ class ContactDynamics:
 
     Attributes: ``Jc`` (m_c×n), ``Jc_drift`` (J̇_c q̇), ``Ainv``, ``Jcbar_T`` (8, J̄_cᵀ = Λ_c J_c
     A⁻¹, m_c×n), ``f_bias`` = μ_c + p_c (6)–(7), ``M`` = A⁻¹(I − P_c), ``qdd0`` the bias
-    acceleration, ``Mnle`` = M (b + g), ``U`` the upper Cholesky factor of Λ_c⁻¹ = UᵀU, and
+    acceleration, ``Mnle`` = M (b + g), ``Ui`` = U⁻¹ for the Cholesky factor Λ_c⁻¹ = UᵀU, and
     ``contacts`` (their order fixes the stacking of f_c). ``Lambda_c`` (5), ``mu_c`` (6),
     ``p_c`` (7), ``P_c`` (11) and ``h_c`` (12) are computed from these when read.
     """
 
-    __slots__ = ("Jc", "Jc_drift", "Ainv", "U", "Jcbar_T", "f_bias", "M", "qdd0", "Mnle", "contacts", "nle", "g", "_Lc")
+    __slots__ = ("Jc", "Jc_drift", "Ainv", "Ui", "Jcbar_T", "f_bias", "M", "qdd0", "Mnle", "contacts", "nle", "g", "_Lc")
 
-    def __init__(self, Jc, Jc_drift, Ainv, U, Jcbar_T, f_bias, M, qdd0, Mnle, contacts, nle, g):
-        self.Jc, self.Jc_drift, self.Ainv, self.U = Jc, Jc_drift, Ainv, U
+    def __init__(self, Jc, Jc_drift, Ainv, Ui, Jcbar_T, f_bias, M, qdd0, Mnle, contacts, nle, g):
+        self.Jc, self.Jc_drift, self.Ainv, self.Ui = Jc, Jc_drift, Ainv, Ui
         self.Jcbar_T, self.f_bias, self.M, self.qdd0, self.Mnle = Jcbar_T, f_bias, M, qdd0, Mnle
         self.contacts, self.nle, self.g = contacts, nle, g
         self._Lc = None
 
     @property
     def Lambda_c(self) -> np.ndarray:
-        """Λ_c = (J_c A⁻¹ J_cᵀ)⁻¹, eq. (5)."""
+        """Λ_c = (J_c A⁻¹ J_cᵀ)⁻¹ = U⁻¹U⁻ᵀ, eq. (5)."""
         if self._Lc is None:
-            if self.n_contact:
-                Ui = _dtrtri(self.U, lower=0)[0]
-                self._Lc = Ui @ Ui.T
-            else:
-                self._Lc = np.zeros((0, 0))
+            self._Lc = self.Ui @ self.Ui.T
         return self._Lc
 
     @property
@@ -150,7 +146,7 @@ def contact_dynamics(robot, contacts=()) -> ContactDynamics:
     qdd0 = X.T @ z
     np.negative(qdd0, out=qdd0)
     qdd0 -= Mnle
-    return ContactDynamics(Jc, drift, Ainv, U, Jcbar_T, f_bias, M, qdd0, Mnle, contacts, nle, robot.g)
+    return ContactDynamics(Jc, drift, Ainv, Ui, Jcbar_T, f_bias, M, qdd0, Mnle, contacts, nle, robot.g)
 
 
 def constrained_dynamics(robot, q, v, tau_k, contacts=()) -> tuple[np.ndarray, np.ndarray]:

@@ -150,7 +150,6 @@ class QPController(Controller):
         self._wcache: dict = {}
         self._W = None
         self._trace_W = 0.0
-        self._ineq = None
 
     def _backend(self, key):
         b = self._backends.get(key)
@@ -183,10 +182,10 @@ class QPController(Controller):
         t1 = time.perf_counter()
         status = ControlStatus(solver=self.solver_name)
         self._qp_time = 0.0
-        C, u = self._inequalities(prob)
-        tau = self._solve_levels(prob, C, u, status)
+        C, u, l = self._inequalities(prob)
+        tau = self._solve_levels(prob, C, u, l, status)
         if tau is None:
-            tau = self._fallback(prob, C, u, status)
+            tau = self._fallback(prob, C, u, l, status)
         else:
             self.last_tau = tau
             self._failures = 0
@@ -203,11 +202,8 @@ class QPController(Controller):
         self.last_result = res
         return res
 
-    def _call(self, key, H, g, A, b, C, u, lb, ub):
-        """One back-end solve; ``C``'s lower bounds are this step's (``_inequalities``) when
-        ``C`` is this step's matrix, −∞ otherwise."""
-        ineq = self._ineq
-        l = ineq[1] if ineq is not None and C is ineq[0] else None
+    def _call(self, key, H, g, A, b, C, u, lb, ub, l=None):
+        """One back-end solve of min ½xᵀHx + gᵀx s.t. Ax = b, l ≤ Cx ≤ u (l None: −∞), box."""
         t = time.perf_counter()
         sol = self._backend(key).solve(H, g, A, b, C, u, lb, ub, l=l)
         self._qp_time += time.perf_counter() - t
@@ -234,6 +230,8 @@ class QPController(Controller):
         return _dpotrs(U, rhs, lower=0)[0]
 
     def _inequalities(self, prob):
+        """(C, u, l) of l ≤ C τ ≤ u: the contact conditions (l = −∞) and the optional q̈ bounds;
+        l is None when every row is one-sided."""
         rows, rhs = [], []
         if prob.C is not None:
             rows.append(prob.C @ prob.F_tau)
@@ -276,8 +274,7 @@ class QPController(Controller):
             u = np.minimum(u, INF)
         if lower is not None:
             lower = np.maximum(lower, -INF)
-        self._ineq = (C, lower)  # the lower bounds of this step's rows, for _call
-        return C, u
+        return C, u, lower
 
     def _objective(self, W, g0, Y, r, w, tau_b):
         """(H, g) of one level, divided by η (the scaling below removes any common factor):
@@ -331,7 +328,7 @@ class QPController(Controller):
             return Ym, prob.r_motion, w  # every motion task, in the problem's order
         return np.concatenate([rows.Y for rows in rows_list]), np.concatenate([rows.r for rows in rows_list]), w
 
-    def _solve_levels(self, prob, C, u, status: ControlStatus):
+    def _solve_levels(self, prob, C, u, l, status: ControlStatus):
         k = self.robot.k
         H0 = prob.W  # the energy's curvature; every level's objective is divided by η
         self._W = H0
@@ -368,7 +365,7 @@ class QPController(Controller):
                 b = np.concatenate(eqb) if len(eqb) > 1 else eqb[0]
             else:
                 A, b = nolevel, nob
-            sol = self._call((li, False), H, g, A, b, C, u, lb, ub)
+            sol = self._call((li, False), H, g, A, b, C, u, lb, ub, l)
             status.iterations += sol.iterations
             status.qp_status = sol.status
             if not sol.ok and hard:
@@ -381,13 +378,13 @@ class QPController(Controller):
                 A = lock_A if lock_A is not None else nolevel
                 b = lock_b if lock_b is not None else nob
                 first = sol
-                sol = self._call((li, True), Hr, gr, A, b, C, u, lb, ub)
+                sol = self._call((li, True), Hr, gr, A, b, C, u, lb, ub, l)
                 status.iterations += sol.iterations
                 status.qp_status = sol.status
                 if sol.ok:
                     status.relaxed = True
                     names = [rows.task.name for rows in hard]
-                    cause = self._diagnose_hard(prob, hard, lock_A, lock_b, C, u, lb, ub) if self.diagnose else f"{first.status}"
+                    cause = self._diagnose_hard(prob, hard, lock_A, lock_b, C, u, l, lb, ub) if self.diagnose else f"{first.status}"
                     causes.append(f"hard task(s) {names} at priority {level} relaxed: {cause}")
             if not sol.ok:
                 status.ok = False
@@ -406,7 +403,7 @@ class QPController(Controller):
         return tau
 
     # ------------------------------------------------------------ failures
-    def _diagnose_hard(self, prob, hard, lock_A, lock_b, C, u, lb, ub) -> str:
+    def _diagnose_hard(self, prob, hard, lock_A, lock_b, C, u, l, lb, ub) -> str:
         """Which constraint set the hard tasks conflict with (re-solves without each)."""
         k = self.robot.k
         Hp, gp = np.eye(k), np.zeros(k)
@@ -423,11 +420,11 @@ class QPController(Controller):
             A, b = Ah, bh
         if lb is not None and not self._call(("probe", "limits"), Hp, gp, A, b, empty_C, empty_u, lb, ub).ok:
             return "they conflict with the torque limits"
-        if C.shape[0] and not self._call(("probe", "contacts"), Hp, gp, A, b, C, u, None, None).ok:
+        if C.shape[0] and not self._call(("probe", "contacts"), Hp, gp, A, b, C, u, None, None, l).ok:
             return "they conflict with the contact conditions"
         return "they conflict with the contact conditions and torque limits together"
 
-    def _diagnose(self, prob, C, u) -> str:
+    def _diagnose(self, prob, C, u, l) -> str:
         """Why the task-free problem fails: contacts alone, or contacts with torque limits."""
         k = self.robot.k
         Hp, gp = np.eye(k), np.zeros(k)
@@ -436,13 +433,13 @@ class QPController(Controller):
         none_A, none_b = np.zeros((0, k)), np.zeros(0)
         if not C.shape[0]:
             return "solver failure (no contact conditions, nothing infeasible)"
-        if not self._call(("probe", "contacts_only"), Hp, gp, none_A, none_b, C, u, None, None).ok:
+        if not self._call(("probe", "contacts_only"), Hp, gp, none_A, none_b, C, u, None, None, l).ok:
             return "the contact conditions cannot be met by any torque (a contact that cannot be realised, e.g. f_min too large or inconsistent bounds)"
-        if lb is not None and not self._call(("probe", "contacts_limits"), Hp, gp, none_A, none_b, C, u, lb, ub).ok:
+        if lb is not None and not self._call(("probe", "contacts_limits"), Hp, gp, none_A, none_b, C, u, lb, ub, l).ok:
             return "the contact conditions cannot hold within the torque limits"
         return "solver failure (the contact conditions and torque limits are feasible together)"
 
-    def safe_command(self, prob, C=None, u=None) -> np.ndarray:
+    def safe_command(self, prob, C=None, u=None, l=None) -> np.ndarray:
         """The documented safe command: the torque of least total acceleration energy with no
         task (gravity and bias compensation in the current contacts, it holds the robot as
         still as it can) subject to the contact conditions and the torque limits when that
@@ -450,7 +447,7 @@ class QPController(Controller):
         k = self.robot.k
         tau_b = self.rest_torque(prob)
         if C is None:
-            C, u = self._inequalities(prob)
+            C, u, l = self._inequalities(prob)
         lim = self.torque_limits
         lb, ub = (None, None) if lim is None else (-lim, lim)
         if self.regularization_scale == "level" or self.energy != "total":
@@ -458,17 +455,17 @@ class QPController(Controller):
         else:
             g0 = -prob.SMnle  # = −W_ε τ_b, see _objective
         H, g = self._objective(prob.W, g0, None, None, None, tau_b)
-        sol = self._call(("safe",), H, g, np.zeros((0, k)), np.zeros(0), C, u, lb, ub)
+        sol = self._call(("safe",), H, g, np.zeros((0, k)), np.zeros(0), C, u, lb, ub, l)
         if sol.ok:
             return sol.x
         return tau_b if lim is None else np.clip(tau_b, -lim, lim)
 
-    def _fallback(self, prob, C, u, status: ControlStatus) -> np.ndarray:
+    def _fallback(self, prob, C, u, l, status: ControlStatus) -> np.ndarray:
         status.fallback = True
         status.ok = False
         if self.diagnose:
-            status.message += "; cause: " + self._diagnose(prob, C, u)
-        safe = self.safe_command(prob, C, u)
+            status.message += "; cause: " + self._diagnose(prob, C, u, l)
+        safe = self.safe_command(prob, C, u, l)
         self._failures += 1
         if self.last_tau is None or self.fallback_blend_steps <= 0 or self.last_tau.shape != safe.shape:
             return safe

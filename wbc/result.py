@@ -67,17 +67,11 @@ def report(result_tau, prob, contacts, status: ControlStatus) -> ControlResult:
 _PLANE_COMPONENTS = ("Fx", "Fy", "Fz", "Mx", "My", "Mz")
 
 
-def contact_margins(c, f: np.ndarray, consts=None) -> dict:
+def contact_margins(c, f: np.ndarray, consts) -> dict:
     """``c.margins(f)`` (Contact.margins, exact conditions of Fig. 2) without its per-call
     conversion and shape check, on Python floats: the same formulas in the same order.
-    ``consts``: (half length, half width, torsion coefficient) of the contact when known
-    (:func:`wbc.formulation._margin_constants`; None: computed, or ``c.margins`` used)."""
-    if consts is None:
-        from .formulation import _margin_constants
-
-        consts = _margin_constants(c)
-        if consts is None:
-            return c.margins(f)
+    ``consts``: (half length, half width, torsion coefficient) of the contact
+    (:func:`wbc.formulation._margin_constants`)."""
     hx, hy, mt = consts
     names = c.component_names
     if names == _PLANE_COMPONENTS:
@@ -119,11 +113,8 @@ def fast_report(tau, prob, contacts, status: ControlStatus, f=None) -> ControlRe
         f = prob.F_tau @ tau + prob.f0
     forces = {}
     margins = status.contact_margins
-    consts = prob.margin_constants
-    if len(consts) != len(contacts):
-        consts = [None] * len(contacts)
     i = 0
-    for c, k in zip(contacts, consts):
+    for c, k in zip(contacts, prob.margin_constants, strict=True):
         dim = c.dim
         blk = f[i : i + dim]
         forces[c.name] = blk

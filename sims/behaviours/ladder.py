@@ -97,6 +97,7 @@ from contacts import LineContact, PlaneContact, PointContact, foot_contact
 from tasks import ComTask, ContactForceTask, FrameOrientationTask, FramePoseTask, MotionTask, PostureTask
 from wbc.robot import WORLD_ALIGNED
 
+from ..gait import min_jerk
 from ..scene import Ladder as LadderGeometry
 from .base import LOADED_N, SETTLE_S, Behaviour, _quat_to_rot, base_metrics
 
@@ -157,15 +158,6 @@ LADDER_GAINS = {
     "internal_force": {"weight": 3e-5},
     "knee": {"kp": 400.0, "weight": 300.0},
 }
-
-
-def min_jerk(s: float) -> tuple[float, float, float]:
-    """10s³ − 15s⁴ + 6s⁵ and its first two derivatives (w.r.t. s), clamped to [0, 1]."""
-    if s <= 0.0:
-        return 0.0, 0.0, 0.0
-    if s >= 1.0:
-        return 1.0, 0.0, 0.0
-    return (10 * s**3 - 15 * s**4 + 6 * s**5, 30 * s**2 - 60 * s**3 + 30 * s**4, 60 * s - 180 * s**2 + 120 * s**3)
 
 
 def _rot_y(a: float) -> np.ndarray:

@@ -110,6 +110,7 @@ from contacts import Contact
 from tasks import ContactForceTask, FrameOrientationTask, FramePositionTask, MotionTask, PostureTask
 from wbc.robot import WORLD_ALIGNED
 
+from ..gait import min_jerk
 from .walk import MIN_ACTIVATION, Walk, smoothstep
 
 #: Per-robot geometry of the cleaning task (lengths in m).
@@ -420,14 +421,6 @@ def _square(R, n):
     return pin.exp3(axis / s * math.atan2(s, c)) @ R
 
 
-def _min_jerk(s):
-    if s <= 0.0:
-        return 0.0, 0.0, 0.0
-    if s >= 1.0:
-        return 1.0, 0.0, 0.0
-    return 10 * s**3 - 15 * s**4 + 6 * s**5, 30 * s**2 - 60 * s**3 + 30 * s**4, 60 * s - 180 * s**2 + 120 * s**3
-
-
 # ============================================================================ behaviour
 class Window(Walk):
     """Clean a window with one hand while standing, then while walking along it (§V-E)."""
@@ -687,7 +680,7 @@ class Window(Walk):
             self._arm_start = robot.q.copy()
             self._event(t, "reach")
         if self.phase == "reach":
-            s, ds, dds = _min_jerk((t - self.t_settle) / self.t_reach)
+            s, ds, dds = min_jerk((t - self.t_settle) / self.t_reach)
             iq = self.arm.idx_q
             dq = self.q_pre[iq] - self._arm_start[iq]
             qt = self._q0.copy()
