@@ -71,18 +71,20 @@ class FootMomentTask(ForceTask):
         self.left, self.right = left_contact, right_contact
 
     def rows(self, robot, contacts):
-        nf = sum(c.dim for c in contacts)
+        # plain floats on 3-vectors and 3×3 rotations: NumPy's per-call cost dominates there
         pl = robot.frame_placement(self.left.frame_id(robot))
         pr = robot.frame_placement(self.right.frame_id(robot))
-        axis = pl.translation - pr.translation
-        axis /= np.linalg.norm(axis)
-        G = np.zeros((4, nf))
+        dx, dy, dz = (pl.translation - pr.translation).tolist()
+        n = math.sqrt(dx * dx + dy * dy + dz * dz)
+        dx, dy, dz = dx / n, dy / n, dz / n
+        G = np.zeros((4, sum(c.dim for c in contacts)))
         r = 0
         for contact, place in ((self.left, pl), (self.right, pr)):
-            a = place.rotation.T @ axis  # the foot-to-foot axis in this foot's frame
-            basis = _orthonormal_complement(a)  # two unit vectors ⟂ a
+            (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = place.rotation.tolist()
+            # the foot-to-foot axis in this foot's frame, Rᵀ a
+            a = (r00 * dx + r10 * dy + r20 * dz, r01 * dx + r11 * dy + r21 * dz, r02 * dx + r12 * dy + r22 * dz)
             off = contact_offset(contacts, contact) + 3
-            G[r : r + 2, off : off + 3] = basis
+            G[r : r + 2, off : off + 3] = _orthonormal_complement(a)  # two unit vectors ⟂ a
             r += 2
         return G, np.zeros(4)
 
@@ -114,15 +116,17 @@ class FootShearTask(ForceTask):
         G = np.zeros((2, sum(c.dim for c in contacts)))
         pl = robot.frame_placement(self.left.frame_id(robot))
         pr = robot.frame_placement(self.right.frame_id(robot))
-        a = pl.translation - pr.translation
-        a[2] = 0.0
-        a /= max(np.linalg.norm(a), 1e-9)
-        axes = np.stack([a, np.array([-a[1], a[0], 0.0])])
+        ax, ay, _ = (pl.translation - pr.translation).tolist()
+        n = max(math.sqrt(ax * ax + ay * ay), 1e-9)
+        ax, ay = ax / n, ay / n  # e₁ = (ax, ay, 0) along the axis, e₂ = (−ay, ax, 0) across it
         n_l, n_r = (max(float(x), 0.0) for x in self.loads)
         total = max(n_l + n_r, 1e-9)
         for contact, place, coef in ((self.left, pl, n_r / total), (self.right, pr, -n_l / total)):
+            (r00, r01, r02), (r10, r11, r12), _ = place.rotation.tolist()
             off = contact_offset(contacts, contact)
-            G[:, off:off + 3] = coef * (axes @ place.rotation)  # eᵀ R [Fx Fy Fz]
+            # coef · eᵀ R [Fx Fy Fz] for e = e₁, e₂
+            G[:, off:off + 3] = ((coef * (ax * r00 + ay * r10), coef * (ax * r01 + ay * r11), coef * (ax * r02 + ay * r12)),
+                                 (coef * (ax * r10 - ay * r00), coef * (ax * r11 - ay * r01), coef * (ax * r12 - ay * r02)))
         return G, np.zeros(2)
 
     def __repr__(self):

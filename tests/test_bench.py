@@ -21,8 +21,12 @@ def test_bench_writes_the_documented_json_and_markdown(tmp_path, capsys):
             assert {"model_update", "matrices", "solve", "report"} <= set(r["parts"])
             assert r["ok_fraction"] == 1.0 and r["fallback_steps"] == 0
         assert "qp_setup" in result["cases"][case]["qp_proxsuite"]["parts"]
+        # the standing cases have no active inequality: the shortcut answers every step, and the
+        # _backend variant calls ProxSuite at every step
+        assert result["cases"][case]["qp_proxsuite"]["direct_fraction"] == 1.0
+        assert result["cases"][case]["qp_proxsuite_backend"]["direct_fraction"] == 0.0
     capsys.readouterr()
     assert bench.main(["--markdown", str(out)]) == 0
     table = capsys.readouterr().out.splitlines()
-    assert table[0].startswith("| case | controller | median | p95 |") and len(table) == 2 + 4
+    assert table[0].startswith("| case | controller | median | p95 |") and len(table) == 2 + 6
     assert table[2].startswith("| double_support | closed_form | ")

@@ -99,11 +99,14 @@ def test_qp_equals_closed_form_when_no_inequality_is_active(robot, support):
         if not (cf.status.ok and cf.status.clipped == 0 and cf.status.min_contact_margin() > 1.0
                 and np.all(np.abs(cf.tau) < 0.95 * robot.torque_limits)):
             continue
-        qp = wbc.QPController(robot, contacts, tasks).compute(q, v)
-        assert qp.status.ok and not qp.status.relaxed and not qp.status.fallback, qp.status.message
-        errors.append(np.linalg.norm(qp.tau - cf.tau) / np.linalg.norm(cf.tau))
-        for name, val in qp.status.task_residuals.items():
-            assert val < 1e-6, (name, val)
+        # as used (the exact inactive-set optimum answers) and ProxSuite itself (shortcut off)
+        for shortcut in (True, False):
+            qp = wbc.QPController(robot, contacts, tasks, inactive_shortcut=shortcut).compute(q, v)
+            assert qp.status.ok and not qp.status.relaxed and not qp.status.fallback, qp.status.message
+            assert (qp.status.qp_status == "SOLVED_NO_ACTIVE_INEQUALITY") == shortcut, qp.status.qp_status
+            errors.append(np.linalg.norm(qp.tau - cf.tau) / np.linalg.norm(cf.tau))
+            for name, val in qp.status.task_residuals.items():
+                assert val < 1e-6, (name, val)
     assert max(errors) < 1e-6, errors
 
 
@@ -232,7 +235,9 @@ def test_backends_agree(robot):
     for name, q, v, contacts, tasks in _backend_cases(robot):
         res = {}
         for solver in ("proxsuite", "daqp", "osqp"):
-            res[solver] = wbc.QPController(robot, contacts, tasks, solver=solver).compute(q, v)
+            # the back-ends themselves: no inactive-set shortcut
+            res[solver] = wbc.QPController(robot, contacts, tasks, solver=solver, inactive_shortcut=False).compute(q, v)
+            assert res[solver].status.qp_status != "SOLVED_NO_ACTIVE_INEQUALITY"
             assert not res[solver].status.fallback, (name, solver, res[solver].status.message)
             assert_contacts_hold(contacts, res[solver], tol=1e-6 if solver != "osqp" else 1e-4)
         px, dq, os_ = res["proxsuite"], res["daqp"], res["osqp"]
@@ -531,3 +536,77 @@ def test_fast_inequality_cache_matches_the_contacts(robot):
         C1, d1 = stack_inequalities([left, right])
         C2, d2 = contact_inequalities([left, right])
         assert np.array_equal(C1, C2) and np.allclose(d1, d2, atol=0), change
+
+
+def _random_qp(rng, k=12, m_eq=3, m_in=8, cond=1e6):
+    Q, _ = np.linalg.qr(rng.standard_normal((k, k)))
+    H = Q @ np.diag(np.logspace(0, -np.log10(cond), k)) @ Q.T
+    H = 0.5 * (H + H.T)
+    g = rng.standard_normal(k)
+    A = rng.standard_normal((m_eq, k))
+    b = rng.standard_normal(m_eq)
+    C = rng.standard_normal((m_in, k))
+    return H, g, A, b, C
+
+
+def test_inactive_set_solution_is_the_exact_optimum():
+    """The equality-constrained minimiser is returned exactly when it satisfies every
+    inequality: it then equals what DAQP (exact active set, tight tolerances) finds, satisfies
+    the KKT conditions (H x + g = Aᵀλ, A x = b); it is refused (None) as soon as one inequality
+    (row, lower row bound or box) would be violated, and for dependent equalities."""
+    from wbc.solvers import DAQPBackend, inactive_set_solution
+
+    rng = np.random.default_rng(21)
+    for trial in range(20):
+        H, g, A, b, C = _random_qp(rng, m_eq=trial % 4)
+        sol = inactive_set_solution(H, g, A, b, C, np.full(len(C), np.inf), None, None)
+        assert sol is not None and sol.ok and sol.iterations == 0
+        x = sol.x
+        if A.shape[0]:
+            assert np.allclose(A @ x, b, atol=1e-9)
+            lam = np.linalg.lstsq(A.T, H @ x + g, rcond=None)[0]
+            assert np.linalg.norm(A.T @ lam - (H @ x + g)) < 1e-8 * max(1.0, np.linalg.norm(g))
+        else:
+            assert np.linalg.norm(H @ x + g) < 1e-8 * max(1.0, np.linalg.norm(g))
+        Cx = C @ x
+        u = Cx + 0.1  # every row inactive, with slack: the QP's optimum is x
+        lb, ub = x - 0.1, x + 0.1
+        ref = DAQPBackend(primal_tol=1e-12).solve(H, g, A, b, C, u, lb, ub)
+        got = inactive_set_solution(H, g, A, b, C, u, lb, ub, l=Cx - 0.1)
+        assert got is not None and np.allclose(got.x, ref.x, rtol=1e-6, atol=1e-6 * np.abs(x).max())
+        # one violated inequality of each kind: refused, the back-end decides
+        j = trial % len(C)
+        u_bad = u.copy()
+        u_bad[j] = Cx[j] - 1e-7 * (1.0 + abs(Cx[j]))
+        assert inactive_set_solution(H, g, A, b, C, u_bad, lb, ub) is None
+        l_bad = Cx - 0.1
+        l_bad[j] = Cx[j] + 1e-7 * (1.0 + abs(Cx[j]))
+        assert inactive_set_solution(H, g, A, b, C, u, lb, ub, l=l_bad) is None
+        ub_bad = ub.copy()
+        ub_bad[j % len(x)] = x[j % len(x)] - 1e-7 * (1.0 + abs(x[j % len(x)]))
+        assert inactive_set_solution(H, g, A, b, C, u, lb, ub_bad) is None
+    H, g, A, b, C = _random_qp(rng, m_eq=2)
+    A_dep = np.vstack([A, A[0]])  # a repeated equality row
+    assert inactive_set_solution(H, g, A_dep, np.append(b, b[0]), C, np.full(len(C), np.inf), None, None) is None
+    H_bad = H.copy()
+    H_bad[0, 0] = -1.0  # not positive definite
+    assert inactive_set_solution(H_bad, g, A, b, C, np.full(len(C), np.inf), None, None) is None
+
+
+def test_inactive_shortcut_hands_active_problems_to_the_backend(robot):
+    """As used, the controller answers an inactive step without calling ProxSuite (0
+    iterations) and hands a step with an active friction bound to ProxSuite, whose solution
+    keeps the pyramid; both agree with the shortcut disabled."""
+    for name, q, v, contacts, tasks in _backend_cases(robot):
+        if name not in ("soft", "friction_active"):
+            continue
+        on = wbc.QPController(robot, contacts, tasks).compute(q, v)
+        off = wbc.QPController(robot, contacts, tasks, inactive_shortcut=False).compute(q, v)
+        assert on.status.ok and off.status.ok
+        if name == "soft":
+            assert on.status.qp_status == "SOLVED_NO_ACTIVE_INEQUALITY" and on.status.iterations == 0
+        else:
+            assert on.status.qp_status == "PROXQP_SOLVED" and on.status.iterations > 0
+            assert_contacts_hold(contacts, on)
+        assert np.linalg.norm(on.qdd - off.qdd) < 1e-6 * max(1.0, np.linalg.norm(off.qdd)), name
+        assert np.linalg.norm(on.tau - off.tau) < 5e-5 * np.linalg.norm(off.tau), name

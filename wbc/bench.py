@@ -17,6 +17,10 @@ Controllers:
   torque limits as constraints.
 - ``qp_<backend>_hard``: the motion tasks as hard equalities, the posture soft at the same
   level (one QP per step, the variant the closed-form comparison is about).
+- ``qp_<backend>_backend``: ``qp_<backend>`` with ``inactive_shortcut=False``: every step
+  solved by the back-end itself (the solver comparison). The other QP variants first try the
+  exact optimum with no inequality active (:func:`~wbc.solvers.inactive_set_solution`); the
+  ``direct`` column is the fraction of steps it answered without calling the back-end.
 
 Each controller runs ``--warmup`` steps, then ``--steps`` timed steps at 1 kHz on a slowly
 varying state (every joint follows a 0.02 rad sinusoid at 0.3–1 Hz about the case's
@@ -41,6 +45,8 @@ import sys
 import time
 
 import numpy as np
+
+from .solvers import INACTIVE_SET_STATUS
 
 WEIGHTS = {"com": 1.0, "torso": 1.0, "swing": 1.0, "hand": 1.0, "posture": 1e-2}
 CASES = ("double_support", "single_support", "double_support_hand")
@@ -95,7 +101,8 @@ def _single_support_state(robot, contact):
     return roll_over_contact(robot, robot.q_reference(), contact.frame)
 
 
-def build_case(robot, case: str, controller: str, backend: str = "proxsuite", hard: bool = False):
+def build_case(robot, case: str, controller: str, backend: str = "proxsuite", hard: bool = False,
+               shortcut: bool = True):
     """(controller object, base configuration) of one benchmark case."""
 
     import wbc
@@ -129,7 +136,7 @@ def build_case(robot, case: str, controller: str, backend: str = "proxsuite", ha
     if cf:
         ctrl = wbc.ClosedFormController(robot, contacts, tasks)
     else:
-        ctrl = wbc.QPController(robot, contacts, tasks, solver=backend)
+        ctrl = wbc.QPController(robot, contacts, tasks, solver=backend, inactive_shortcut=shortcut)
     return ctrl, q0
 
 
@@ -153,7 +160,7 @@ def trajectory(robot, q0, steps: int, dt: float = 1e-3, amplitude: float = 0.02,
 def run_controller(robot, ctrl, q0, steps: int, warmup: int) -> dict:
     wall = []
     parts: dict[str, list] = {}
-    ok = fallback = relaxed = 0
+    ok = fallback = relaxed = direct = 0
     iters = []
     gc.collect()
     for i, (q, v) in enumerate(trajectory(robot, q0, warmup + steps)):
@@ -169,6 +176,7 @@ def run_controller(robot, ctrl, q0, steps: int, warmup: int) -> dict:
         ok += bool(st.ok)
         fallback += bool(st.fallback)
         relaxed += bool(st.relaxed)
+        direct += st.qp_status == INACTIVE_SET_STATUS
         iters.append(st.iterations)
         if not np.all(np.isfinite(res.tau)):
             raise RuntimeError(f"non-finite torque from {ctrl.solver_name}")
@@ -183,11 +191,12 @@ def run_controller(robot, ctrl, q0, steps: int, warmup: int) -> dict:
         "fallback_steps": fallback,
         "relaxed_steps": relaxed,
         "median_iterations": float(np.median(iters)),
+        "direct_fraction": direct / steps,
     }
 
 
 def run(steps: int = 2000, warmup: int = 200, cases=CASES, backends=BACKENDS, hard_variant: bool = True,
-        repeat: int = 1) -> dict:
+        repeat: int = 1, backend_variant: bool = True) -> dict:
     import wbc
 
     robot = wbc.load_robot("talos")
@@ -201,10 +210,14 @@ def run(steps: int = 2000, warmup: int = 200, cases=CASES, backends=BACKENDS, ha
         if hard_variant:
             for b in backends:
                 variants.append((f"qp_{b}_hard", "qp", b, True))
+        if backend_variant:
+            for b in backends:
+                variants.append((f"qp_{b}_backend", "qp", b, None))
         for key, kind, backend, hard in variants:
             best = None
             for _ in range(max(1, repeat)):  # a fresh controller per run; the run with the lowest median
-                ctrl, q0 = build_case(robot, case, kind, backend or "proxsuite", hard)
+                # hard None: the soft problem with every step solved by the back-end (no shortcut)
+                ctrl, q0 = build_case(robot, case, kind, backend or "proxsuite", bool(hard), shortcut=hard is not None)
                 r = run_controller(robot, ctrl, q0, steps, warmup)
                 if best is None or r["median_us"] < best["median_us"]:
                     best = r
@@ -219,7 +232,7 @@ def format_table(result: dict) -> str:
     lines.append(f"machine: {m['cpu']} ({m['cores']} cores), Python {m['python']}, "
                  + ", ".join(f"{k} {v}" for k, v in m["packages"].items() if v))
     cols = ["model_update", "matrices", "qp_setup", "qp_solver", "solve", "report"]
-    head = f"{'case':<20} {'controller':<18} {'median':>7} {'p95':>7} | " + " ".join(f"{c:>13}" for c in cols) + "  iters  ok"
+    head = f"{'case':<20} {'controller':<21} {'median':>7} {'p95':>7} | " + " ".join(f"{c:>13}" for c in cols) + "  iters  ok  direct"
     lines.append("µs per step (whole compute: median, p95 | parts: median/p95)")
     lines.append(head)
     lines.append("-" * len(head))
@@ -228,7 +241,9 @@ def format_table(result: dict) -> str:
             parts = " ".join(
                 f"{(str(round(r['parts'][c]['median_us'])) + '/' + str(round(r['parts'][c]['p95_us']))) if c in r['parts'] else '-':>13}"
                 for c in cols)
-            lines.append(f"{case:<20} {ctrl:<18} {r['median_us']:7.0f} {r['p95_us']:7.0f} | {parts} {r['median_iterations']:6.0f} {r['ok_fraction']:4.0%}")
+            direct = f"{r['direct_fraction']:7.0%}" if "direct_fraction" in r else "      -"
+            lines.append(f"{case:<20} {ctrl:<21} {r['median_us']:7.0f} {r['p95_us']:7.0f} | {parts} "
+                         f"{r['median_iterations']:6.0f} {r['ok_fraction']:4.0%} {direct}")
     return "\n".join(lines)
 
 
@@ -252,6 +267,8 @@ def main(argv=None) -> int:
     ap.add_argument("--cases", default=",".join(CASES), help=f"comma-separated subset of {','.join(CASES)}")
     ap.add_argument("--backends", default=",".join(BACKENDS), help="comma-separated QP back-ends")
     ap.add_argument("--no-hard", action="store_true", help="skip the hard-task QP variants")
+    ap.add_argument("--no-backend", action="store_true",
+                    help="skip the qp_<backend>_backend variants (every step solved by the back-end, no shortcut)")
     ap.add_argument("--repeat", type=int, default=1,
                     help="runs per controller, the one with the lowest median kept (for a shared machine)")
     ap.add_argument("--markdown", metavar="JSON", help="print the README table of an earlier --json FILE and exit")
@@ -265,7 +282,7 @@ def main(argv=None) -> int:
         if c not in CASES:
             ap.error(f"unknown case {c!r}; choose from {', '.join(CASES)}")
     backends = [b for b in args.backends.split(",") if b]
-    result = run(args.steps, args.warmup, cases, backends, not args.no_hard, args.repeat)
+    result = run(args.steps, args.warmup, cases, backends, not args.no_hard, args.repeat, not args.no_backend)
     print(format_table(result))
     if args.json:
         d = os.path.dirname(os.path.abspath(args.json))

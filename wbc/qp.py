@@ -72,7 +72,7 @@ from .closed_form import DEFAULT_REGULARIZATION
 from .controller import Controller
 from .exceptions import WbcError, check_vector
 from .result import ControlResult, ControlStatus, fast_report
-from .solvers import INF, make_backend
+from .solvers import INF, inactive_set_solution, make_backend
 
 
 
@@ -94,6 +94,11 @@ class QPController(Controller):
     solver_options : keywords for the back-end (e.g. ``{"eps_abs": 1e-7}`` for ProxSuite).
     diagnose : on a failure, re-solve without each constraint set to name the cause (a few
         extra QP solves, only on failing steps).
+    inactive_shortcut : before calling the back-end, try the exact optimum with every
+        inequality inactive (equalities only: two small Cholesky factors); when it satisfies
+        every inequality it *is* the QP's optimum and the back-end is not called
+        (``status.qp_status`` ``"SOLVED_NO_ACTIVE_INEQUALITY"``, 0 iterations). ``False``
+        always calls the back-end (to compare solvers).
     regularization_scale : ``"energy"`` (default: ε relative to ηW, the closed form's objective)
         or ``"level"`` (ε relative to the level's whole Hessian: better conditioned, but it
         competes with the soft tasks; see the module docstring).
@@ -109,7 +114,8 @@ class QPController(Controller):
                  energy_weight: float = 1e-3, regularization: float = DEFAULT_REGULARIZATION,
                  torque_limits=None, joint_limits: bool = False, velocity_limits: bool = False,
                  limit_horizon: float = 0.05, relax_weight: float = 1e4, fallback_blend_steps: int = 20,
-                 solver_options: dict | None = None, diagnose: bool = True, regularization_scale: str = "energy"):
+                 solver_options: dict | None = None, diagnose: bool = True, regularization_scale: str = "energy",
+                 inactive_shortcut: bool = True):
         super().__init__(robot, contacts, tasks)
         if energy not in ("total", "torque"):
             raise WbcError(f"energy must be 'total' or 'torque', got {energy!r}")
@@ -119,6 +125,7 @@ class QPController(Controller):
         if regularization_scale not in ("energy", "level"):
             raise WbcError(f"regularization_scale must be 'energy' or 'level', got {regularization_scale!r}")
         self.regularization_scale = regularization_scale
+        self.inactive_shortcut = bool(inactive_shortcut)
         self.energy = energy
         self.energy_weight = float(energy_weight)
         self.regularization = float(regularization)
@@ -202,10 +209,14 @@ class QPController(Controller):
         self.last_result = res
         return res
 
-    def _call(self, key, H, g, A, b, C, u, lb, ub, l=None):
-        """One back-end solve of min ½xᵀHx + gᵀx s.t. Ax = b, l ≤ Cx ≤ u (l None: −∞), box."""
+    def _call(self, key, H, g, A, b, C, u, lb, ub, l=None, shortcut=False):
+        """One back-end solve of min ½xᵀHx + gᵀx s.t. Ax = b, l ≤ Cx ≤ u (l None: −∞), box;
+        with ``shortcut`` (the control levels) and :attr:`inactive_shortcut`, first the exact
+        optimum when no inequality is active (:func:`~wbc.solvers.inactive_set_solution`)."""
         t = time.perf_counter()
-        sol = self._backend(key).solve(H, g, A, b, C, u, lb, ub, l=l)
+        sol = inactive_set_solution(H, g, A, b, C, u, lb, ub, l) if shortcut and self.inactive_shortcut else None
+        if sol is None:
+            sol = self._backend(key).solve(H, g, A, b, C, u, lb, ub, l=l)
         self._qp_time += time.perf_counter() - t
         if not sol.ok:
             self.last_failed_qp = {"H": H, "g": g, "A": A, "b": b, "C": C, "l": l, "u": u, "lb": lb, "ub": ub,
@@ -365,7 +376,7 @@ class QPController(Controller):
                 b = np.concatenate(eqb) if len(eqb) > 1 else eqb[0]
             else:
                 A, b = nolevel, nob
-            sol = self._call((li, False), H, g, A, b, C, u, lb, ub, l)
+            sol = self._call((li, False), H, g, A, b, C, u, lb, ub, l, shortcut=True)
             status.iterations += sol.iterations
             status.qp_status = sol.status
             if not sol.ok and hard:

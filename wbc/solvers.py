@@ -26,6 +26,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.linalg.lapack import dpotrf as _dpotrf, dtrtri as _dtrtri
 
 from .exceptions import QPError
 
@@ -45,6 +46,61 @@ class QPSolution:
 
 def _shape(H, A, C, lb):
     return (H.shape[0], A.shape[0], C.shape[0], lb is not None)
+
+
+def inactive_set_solution(H, g, A, b, C, u, lb, ub, l=None) -> QPSolution | None:
+    """The QP's exact optimum when no inequality is active, else ``None``.
+
+    The minimiser of ½xᵀHx + gᵀx subject to the equalities alone (H positive definite),
+
+        x₀ = −H⁻¹g,   S λ = b − A x₀  with  S = A H⁻¹ Aᵀ,   x = x₀ + H⁻¹Aᵀ λ,
+
+    satisfies the QP's KKT conditions with zero inequality multipliers whenever it also
+    satisfies every inequality (l ≤ C x ≤ u, lb ≤ x ≤ ub, checked without tolerance): it is
+    then *the* optimum of the convex QP, which any solver can only approximate. This is the
+    first step of the dual active-set methods (Goldfarb–Idnani: eiquadprog in TSID, qpmad in
+    PlaCo); here it costs two Cholesky factors of H (k×k) and S (m×m) and a few products,
+    ≈ 10 µs on Talos against ≈ 40 µs for a warm-started ProxSuite solve. ``None`` (let the
+    back-end solve) when an inequality is violated, H or S is not numerically positive
+    definite (dependent equalities) or the result is not finite.
+    """
+    k = H.shape[0]
+    # H is symmetric: its transpose is the Fortran-ordered array LAPACK wants (no copy)
+    U, info = _dpotrf(H.T, lower=0, clean=1, overwrite_a=0)
+    if info != 0:
+        return None
+    # U⁻¹ and products rather than LAPACK's triangular solves: OpenBLAS may thread dtrsm even
+    # at this size, which costs milliseconds on a loaded machine (see wbc.dynamics)
+    Ui, info = _dtrtri(U, lower=0)
+    if info != 0:
+        return None
+    x = Ui @ (g @ Ui)
+    np.negative(x, out=x)
+    if A.shape[0]:
+        B = A @ Ui  # H⁻¹ = Ui Uiᵀ, S = B Bᵀ
+        S = B @ B.T
+        V, info = _dpotrf(S, lower=0, clean=1, overwrite_a=1)
+        if info != 0:
+            return None
+        piv = V.diagonal()
+        if piv.min() <= 1e-12 * piv.max():  # dependent equalities: the solver decides
+            return None
+        Vi = _dtrtri(V, lower=0)[0]
+        lam = Vi @ ((b - A @ x) @ Vi)
+        x += Ui @ (lam @ B)
+    if C.shape[0]:
+        Cx = C @ x
+        if not (Cx <= u).all() or (l is not None and not (Cx >= l).all()):
+            return None
+    if lb is not None and not ((x <= ub).all() and (x >= lb).all()):
+        return None
+    if not math.isfinite(x @ x):
+        return None
+    return QPSolution(x, True, INACTIVE_SET_STATUS, 0)
+
+
+#: status of a step answered by :func:`inactive_set_solution` (no back-end call)
+INACTIVE_SET_STATUS = "SOLVED_NO_ACTIVE_INEQUALITY"
 
 
 class ProxSuiteBackend:
