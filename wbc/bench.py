@@ -30,8 +30,9 @@ p95 of the whole ``compute`` call (wall clock around it) and of its parts from
 ``matrices``), ``matrices`` (A⁻¹, contact dynamics (4)–(12), task rows, contact conditions),
 ``solve`` (closed form: (29)–(40); QP: ``qp_setup`` = energy, objective and constraint
 assembly, + ``qp_solver`` = the back-end's update and solve), ``report`` (q̈, f_c, residuals,
-margins). ``--repeat R`` runs each controller R times (fresh object each) and keeps the run
-with the lowest median: on a shared machine the other runs measure the neighbours.
+margins). ``--repeat R`` runs each controller R times (fresh object each; the repetitions go
+round-robin over the controllers of a case) and keeps the run with the lowest median: on a
+shared machine the other runs measure the neighbours.
 """
 
 from __future__ import annotations
@@ -213,15 +214,15 @@ def run(steps: int = 2000, warmup: int = 200, cases=CASES, backends=BACKENDS, ha
         if backend_variant:
             for b in backends:
                 variants.append((f"qp_{b}_backend", "qp", b, None))
-        for key, kind, backend, hard in variants:
-            best = None
-            for _ in range(max(1, repeat)):  # a fresh controller per run; the run with the lowest median
+        # repetitions round-robin over the variants (a slow phase of the machine then hits
+        # every variant alike), a fresh controller per run, the run with the lowest median kept
+        for _ in range(max(1, repeat)):
+            for key, kind, backend, hard in variants:
                 # hard None: the soft problem with every step solved by the back-end (no shortcut)
                 ctrl, q0 = build_case(robot, case, kind, backend or "proxsuite", bool(hard), shortcut=hard is not None)
                 r = run_controller(robot, ctrl, q0, steps, warmup)
-                if best is None or r["median_us"] < best["median_us"]:
-                    best = r
-            res[key] = best
+                if key not in res or r["median_us"] < res[key]["median_us"]:
+                    res[key] = r
         out["cases"][case] = res
     return out
 
@@ -248,14 +249,16 @@ def format_table(result: dict) -> str:
 
 
 def markdown_table(result: dict) -> str:
-    """The README's table: case, controller, median, p95 and the main parts (µs)."""
+    """The README's table: case, controller, median, p95 and the main parts (µs), and the
+    fraction of steps the inactive-set shortcut answered (``direct``)."""
     cols = [("model_update", "model update"), ("matrices", "matrices"), ("solve", "solve")]
-    lines = ["| case | controller | median | p95 | " + " | ".join(c[1] for c in cols) + " |",
-             "|---|---|---|---|" + "---|" * len(cols)]
+    lines = ["| case | controller | median | p95 | " + " | ".join(c[1] for c in cols) + " | direct |",
+             "|---|---|---|---|" + "---|" * (len(cols) + 1)]
     for case, res in result["cases"].items():
         for ctrl, r in res.items():
             parts = " | ".join(str(round(r["parts"][c]["median_us"])) if c in r["parts"] else "-" for c, _ in cols)
-            lines.append(f"| {case} | {ctrl} | {r['median_us']:.0f} | {r['p95_us']:.0f} | {parts} |")
+            direct = f"{r['direct_fraction']:.0%}" if "direct_fraction" in r and not ctrl.startswith("closed") else "-"
+            lines.append(f"| {case} | {ctrl} | {r['median_us']:.0f} | {r['p95_us']:.0f} | {parts} | {direct} |")
     return "\n".join(lines)
 
 

@@ -26,7 +26,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg.lapack import dpotrf as _dpotrf, dtrtri as _dtrtri
+from scipy.linalg.lapack import dpotrf as _dpotrf, dpotrs as _dpotrs, dtrtri as _dtrtri
 
 from .exceptions import QPError
 
@@ -64,19 +64,21 @@ def inactive_set_solution(H, g, A, b, C, u, lb, ub, l=None) -> QPSolution | None
     back-end solve) when an inequality is violated, H or S is not numerically positive
     definite (dependent equalities) or the result is not finite.
     """
-    k = H.shape[0]
     # H is symmetric: its transpose is the Fortran-ordered array LAPACK wants (no copy)
     U, info = _dpotrf(H.T, lower=0, clean=1, overwrite_a=0)
     if info != 0:
         return None
-    # U⁻¹ and products rather than LAPACK's triangular solves: OpenBLAS may thread dtrsm even
-    # at this size, which costs milliseconds on a loaded machine (see wbc.dynamics)
-    Ui, info = _dtrtri(U, lower=0)
-    if info != 0:
-        return None
-    x = Ui @ (g @ Ui)
-    np.negative(x, out=x)
-    if A.shape[0]:
+    if not A.shape[0]:
+        x = _dpotrs(U, g, lower=0)[0]  # one right-hand side: never threaded (measured)
+        np.negative(x, out=x)
+    else:
+        # U⁻¹ and products rather than LAPACK's multi-column triangular solves: OpenBLAS
+        # threads dtrsm even at this size, which costs milliseconds on a loaded machine
+        Ui, info = _dtrtri(U, lower=0)
+        if info != 0:
+            return None
+        x = Ui @ (g @ Ui)
+        np.negative(x, out=x)
         B = A @ Ui  # H⁻¹ = Ui Uiᵀ, S = B Bᵀ
         S = B @ B.T
         V, info = _dpotrf(S, lower=0, clean=1, overwrite_a=1)
@@ -85,8 +87,7 @@ def inactive_set_solution(H, g, A, b, C, u, lb, ub, l=None) -> QPSolution | None
         piv = V.diagonal()
         if piv.min() <= 1e-12 * piv.max():  # dependent equalities: the solver decides
             return None
-        Vi = _dtrtri(V, lower=0)[0]
-        lam = Vi @ ((b - A @ x) @ Vi)
+        lam = _dpotrs(V, b - A @ x, lower=0)[0]
         x += Ui @ (lam @ B)
     if C.shape[0]:
         Cx = C @ x
