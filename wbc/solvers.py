@@ -60,9 +60,9 @@ def inactive_set_solution(H, g, A, b, C, u, lb, ub, l=None) -> QPSolution | None
     then *the* optimum of the convex QP, which any solver can only approximate. This is the
     first step of the dual active-set methods (Goldfarb–Idnani: eiquadprog in TSID, qpmad in
     PlaCo); here it costs two Cholesky factors of H (k×k) and S (m×m) and a few products,
-    ≈ 10 µs on Talos against ≈ 40 µs for a warm-started ProxSuite solve. ``None`` (let the
-    back-end solve) when an inequality is violated, H or S is not numerically positive
-    definite (dependent equalities) or the result is not finite.
+    ≈ 12–15 µs on Talos (soft tasks; ≈ 30 with hard ones) against ≈ 40 µs for a warm-started
+    ProxSuite solve. ``None`` (let the back-end solve) when an inequality is violated, H or S
+    is not numerically positive definite (dependent equalities) or the result is not finite.
     """
     # H is symmetric: its transpose is the Fortran-ordered array LAPACK wants (no copy)
     U, info = _dpotrf(H.T, lower=0, clean=1, overwrite_a=0)
