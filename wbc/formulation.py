@@ -63,6 +63,12 @@ class TorqueProblem:
     r_motion: np.ndarray | None = None
     # first row of each task in Y_motion when every task is a motion task, else None
     motion_offsets: list | None = None
+    # every task's rows stacked, motion tasks first (Y_motion is its top), then force tasks;
+    # row_order: the TaskRows in that order, row_offsets: the first row of each
+    Y_all: np.ndarray | None = None
+    r_all: np.ndarray | None = None
+    row_order: list = field(default_factory=list)
+    row_offsets: list = field(default_factory=list)
     # per contact, the constants of its exact margins (see _margin_constants)
     margin_constants: list = field(default_factory=list)
 
@@ -74,7 +80,14 @@ class TorqueProblem:
 
 
 def build_problem(robot, contacts, tasks) -> TorqueProblem:
-    """Assemble the torque-space maps at the robot's current state (after ``update``)."""
+    """Assemble the torque-space maps at the robot's current state (after ``update``).
+
+    Every task's rows are views of two stacked arrays, each built by one product: the motion
+    tasks' (J stacked, Y = J M Sᵀ, r = f* − (J̇q̇ + J q̈₀); a joint-space task's J is rows of the
+    identity, so its Y rows are M Sᵀ's exactly) and, below them, the force tasks' (G stacked,
+    Y = G F_τ, r = t − G f₀). ``prob.Y_all``/``r_all`` hold both, motion rows first, with each
+    task's first row in ``prob.row_offsets`` (in ``prob.row_order``: motion tasks, then force
+    tasks, each in the given order)."""
     cd = contact_dynamics(robot, contacts)
     act = getattr(robot, "actuated_index", robot.actuated_dofs)  # a slice when contiguous: views
     MS = cd.M[:, act]
@@ -82,60 +95,59 @@ def build_problem(robot, contacts, tasks) -> TorqueProblem:
     F_tau = cd.Jcbar_T[:, act]
     f0 = -cd.f_bias
     prob = TorqueProblem(cd, MS, W, F_tau, f0, cd.Mnle[act])
-    # motion tasks stacked (each task's rows are views of the stacked arrays): one product
-    # for all their Y = J M Sᵀ and J q̈₀, except joint-space tasks (J = rows of I), whose Y
-    # are rows of M Sᵀ
-    motion = [task.compute(robot) if not task.is_force_task else None for task in tasks]
-    mtasks = [t for t, m in zip(tasks, motion) if m is not None]
-    if mtasks:
-        mrows = [m for m in motion if m is not None]
-        sizes = [len(m[2]) for m in mrows]
-        sel = [getattr(t, "selection", None) for t in mtasks]
-        if len(mrows) == 1 and sel[0] is None:
-            J_all, drift_all, fs_all = mrows[0]
-            Y_all = J_all @ MS
-            r_all = fs_all - drift_all - J_all @ cd.qdd0
+    motion, force, mtasks, ftasks = [], [], [], []
+    for task in tasks:
+        if task.is_force_task:
+            force.append(task.rows(robot, cd.contacts))
+            ftasks.append(task)
         else:
-            n_rows = sum(sizes)
-            Y_all = np.empty((n_rows, MS.shape[1]))
-            r_all = np.concatenate([m[2] for m in mrows])
-            qdd0 = cd.qdd0
-            i = j = 0
-            while j < len(mrows):  # runs of consecutive non-selection tasks: one product each
-                if sel[j] is not None:
-                    m = sizes[j]
-                    Y_all[i : i + m] = MS[sel[j]]
-                    r_all[i : i + m] -= qdd0[sel[j]]
-                    i += m
-                    j += 1
-                    continue
-                j1 = j
-                while j1 < len(mrows) and sel[j1] is None:
-                    j1 += 1
-                block = mrows[j:j1]
-                J_run = block[0][0] if len(block) == 1 else np.concatenate([b[0] for b in block])
-                d_run = block[0][1] if len(block) == 1 else np.concatenate([b[1] for b in block])
-                m = J_run.shape[0]
-                np.matmul(J_run, MS, out=Y_all[i : i + m])
-                r_all[i : i + m] -= d_run + J_run @ qdd0
-                i += m
-                j = j1
-        prob.Y_motion, prob.r_motion = Y_all, r_all
-        if len(mtasks) == len(tasks):
-            offsets = [0]
-            for m in sizes[:-1]:
-                offsets.append(offsets[-1] + m)
-            prob.motion_offsets = offsets
-    i = j = 0
-    for task, mt in zip(tasks, motion):
-        if mt is None:
-            G, target = task.rows(robot, cd.contacts)
-            prob.tasks.append(TaskRows(task, G @ F_tau, target - G @ f0, G=G, target=target))
+            motion.append(task.compute(robot))
+            mtasks.append(task)
+    n_m = sum(len(m[2]) for m in motion)
+    n_f = sum(len(f[1]) for f in force)
+    Y_all = np.empty((n_m + n_f, MS.shape[1]))
+    r_all = np.empty(n_m + n_f)
+    if motion:
+        if len(motion) == 1:
+            J_m, d_m, fs_m = motion[0]
         else:
-            J, drift, f_star = mt
-            m = len(f_star)
-            prob.tasks.append(TaskRows(task, Y_all[i : i + m], r_all[i : i + m], J, drift, f_star))
-            i += m
+            J_m = np.concatenate([m[0] for m in motion])
+            d_m = np.concatenate([m[1] for m in motion])
+            fs_m = np.concatenate([m[2] for m in motion])
+        np.matmul(J_m, MS, out=Y_all[:n_m])
+        d_m = d_m + J_m @ cd.qdd0
+        np.subtract(fs_m, d_m, out=r_all[:n_m])
+        prob.Y_motion, prob.r_motion = Y_all[:n_m], r_all[:n_m]
+    if force:
+        if len(force) == 1:
+            G_f, t_f = force[0]
+        else:
+            G_f = np.concatenate([f[0] for f in force])
+            t_f = np.concatenate([f[1] for f in force])
+        np.matmul(G_f, F_tau, out=Y_all[n_m:])
+        np.subtract(t_f, G_f @ f0, out=r_all[n_m:])
+    prob.Y_all, prob.r_all = Y_all, r_all
+    offsets = []
+    rows_m, rows_f = [], []
+    i = 0
+    for task, (J, drift, f_star) in zip(mtasks, motion):
+        m = len(f_star)
+        offsets.append(i)
+        rows_m.append(TaskRows(task, Y_all[i : i + m], r_all[i : i + m], J, drift, f_star))
+        i += m
+    for task, (G, target) in zip(ftasks, force):
+        m = len(target)
+        offsets.append(i)
+        rows_f.append(TaskRows(task, Y_all[i : i + m], r_all[i : i + m], G=G, target=target))
+        i += m
+    prob.row_offsets = offsets
+    prob.row_order = rows_m + rows_f
+    if ftasks:
+        it_m, it_f = iter(rows_m), iter(rows_f)
+        prob.tasks = [next(it_f) if t.is_force_task else next(it_m) for t in tasks]
+    else:
+        prob.tasks = rows_m
+        prob.motion_offsets = offsets
     if contacts:
         prob.C, prob.d = contact_inequalities(cd.contacts, prob.margin_constants)
     return prob

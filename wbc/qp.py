@@ -316,10 +316,16 @@ class QPController(Controller):
         return H, g
 
     def _rows(self, prob, rows_list, weight=None):
-        """(Y, r, w) of a list of TaskRows stacked (the problem's stacked motion rows when the
-        list is exactly the motion tasks in order), or (None, None, None)."""
+        """(Y, r, w) of a list of TaskRows stacked (the problem's ``Y_all`` when the list is all
+        its tasks: the weights then follow ``row_order``), or (None, None, None)."""
         if not rows_list:
             return None, None, None
+        if rows_list is prob.tasks and getattr(prob, "Y_all", None) is not None:
+            rows_list, Y, r = prob.row_order, prob.Y_all, prob.r_all  # all tasks: the stacked rows
+        elif len(rows_list) == 1:
+            Y, r = rows_list[0].Y, rows_list[0].r
+        else:
+            Y, r = np.concatenate([rows.Y for rows in rows_list]), np.concatenate([rows.r for rows in rows_list])
         eta = self.energy_weight
         if weight is None:
             key = (eta, *[(rows.task.weight, len(rows.r)) for rows in rows_list])
@@ -332,12 +338,7 @@ class QPController(Controller):
             if len(self._wcache) > 64:
                 self._wcache.clear()
             self._wcache[key] = w
-        if len(rows_list) == 1:
-            return rows_list[0].Y, rows_list[0].r, w
-        Ym = prob.Y_motion
-        if Ym is not None and len(w) == Ym.shape[0] and all(rows.G is None for rows in rows_list):
-            return Ym, prob.r_motion, w  # every motion task, in the problem's order
-        return np.concatenate([rows.Y for rows in rows_list]), np.concatenate([rows.r for rows in rows_list]), w
+        return Y, r, w
 
     def _solve_levels(self, prob, C, u, l, status: ControlStatus):
         k = self.robot.k

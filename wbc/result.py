@@ -107,7 +107,7 @@ def contact_margins(c, f: np.ndarray, consts) -> dict:
 def fast_report(tau, prob, contacts, status: ControlStatus, f=None) -> ControlResult:
     """:func:`wbc.result.report` with one product per quantity: q̈, f_c (``f`` when the solve
     already has it), the task residuals as ‖Y τ − r‖ (= ‖J q̈ + J̇q̇ − f*‖ or ‖G f − t‖, one
-    product for all the motion rows) and the exact contact margins."""
+    product for all the tasks' stacked rows) and the exact contact margins."""
     qdd = prob.MS @ tau + prob.cd.qdd0
     if f is None:
         f = prob.F_tau @ tau + prob.f0
@@ -122,12 +122,12 @@ def fast_report(tau, prob, contacts, status: ControlStatus, f=None) -> ControlRe
         i += dim
     res = status.task_residuals
     tasks = prob.tasks
-    offsets = prob.motion_offsets  # set when every task is a motion task (rows of Y_motion)
-    if offsets is not None and len(tasks) > 1:
-        e = prob.Y_motion @ tau
-        e -= prob.r_motion
+    Y_all = getattr(prob, "Y_all", None)  # every task's rows stacked (motion tasks first)
+    if Y_all is not None and len(tasks) > 1:
+        e = Y_all @ tau
+        e -= prob.r_all
         e *= e
-        for rows, v in zip(tasks, np.add.reduceat(e, offsets).tolist()):
+        for rows, v in zip(prob.row_order, np.add.reduceat(e, prob.row_offsets).tolist()):
             res[rows.task.name] = math.sqrt(v)
     else:
         for rows in tasks:
