@@ -54,6 +54,8 @@ def test_cli_writes_log_metrics_plots_and_video(tmp_path):
                 "controller_time_us", "qp_failures", "real_time_factor"):
         assert key in metrics
     assert set(metrics["controller_time_us"]) == {"median", "p95"}
+    bound, t = metrics["controller_time_bound_us"], metrics["controller_time_us"]
+    assert metrics["controller_time_within_bound"] == (t["median"] <= bound["median"] and t["p95"] <= bound["p95"])
     log = np.load(out / "log.npz")
     assert log["q"].shape == (300, 39) and log["tau"].shape == (300, 32)
     for name in ("com.png", "contacts.png", "feet.png"):

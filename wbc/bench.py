@@ -49,6 +49,9 @@ import numpy as np
 
 from .solvers import INACTIVE_SET_STATUS
 
+#: the per-step bound of the QP issue (case (a), whole control step): median and p95, µs; the
+#: simulations' metrics.json say whether their controller stayed within it
+CONTROL_STEP_BOUND_US = {"median": 200.0, "p95": 300.0}
 WEIGHTS = {"com": 1.0, "torso": 1.0, "swing": 1.0, "hand": 1.0, "posture": 1e-2}
 CASES = ("double_support", "single_support", "double_support_hand")
 BACKENDS = ("proxsuite", "osqp", "daqp")

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from wbc.bench import CONTROL_STEP_BOUND_US
+
 #: A contact counts as loaded in the plant when its measured normal force exceeds this (N).
 LOADED_N = 5.0
 #: Contact metrics ignore the first instants, while the plant's contacts settle (s).
@@ -159,6 +161,9 @@ def base_metrics(beh, log, *, fell, fell_at, wall_time) -> dict:
         "normal_force_prediction_error": {"median": float(np.median(rel)) if rel.size else None,
                                           "max": float(np.max(rel)) if rel.size else None},
         "controller_time_us": {"median": float(np.median(ctrl)), "p95": float(np.percentile(ctrl, 95))},
+        "controller_time_bound_us": dict(CONTROL_STEP_BOUND_US),
+        "controller_time_within_bound": bool(np.median(ctrl) <= CONTROL_STEP_BOUND_US["median"]
+                                             and np.percentile(ctrl, 95) <= CONTROL_STEP_BOUND_US["p95"]),
         "qp_failures": int(np.sum(~log["qp_ok"])),
         "fallbacks": int(np.sum(log["fallback"])),
         "first_failures": [{"t": t_, "message": msg} for t_, msg in log.failures[:5]],
