@@ -42,6 +42,13 @@ a 41 N·m torque jump at the removal, against 0.001 m/s² and 0.9 N·m by defaul
 Scaling. Each level's (H, g) is divided by its mean curvature tr(H)/k before the solver sees
 it, so the back-ends' absolute tolerances are relative to the problem.
 
+Solving. Each level first computes its minimiser under its equalities alone (KKT with every
+inequality inactive: a Cholesky factor of H, and one of A H⁻¹ Aᵀ with hard tasks or the locks
+of higher levels, :func:`~wbc.solvers.inactive_set_solution`). When that point satisfies every
+inequality it is the level's exact optimum and the back-end is not called; otherwise the
+back-end solves the level (``inactive_shortcut=False`` always calls it). Standing, 100 % of
+the steps take the first path; walking, 86 %.
+
 Failures (each named in ``status.message``; the command is never NaN):
 
 - hard tasks infeasible at a level (with the contacts, the torque limits or the levels above):
