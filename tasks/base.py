@@ -73,7 +73,8 @@ class MotionTask(Task):
     """A task on a coordinate x of the robot; gives (J, J̇q̇, f*) at the current state.
 
     ``selection``: None, or a slice / index array over q̇ when J is those rows of the identity
-    (a joint-space task): the formulation then reads rows of M Sᵀ instead of multiplying.
+    (a joint-space task). Informational: the formulation stacks every motion task's J into
+    one product, in which such rows give M Sᵀ's rows exactly.
     """
 
     selection = None
