@@ -10,7 +10,8 @@ sign: F_z < 0 when pressing) in the contact frame; ``c/activation`` (N,). The lo
 plant's raw contact points of each step and :meth:`RunLog.finish` sums them into ``f_meas``
 (the same numbers as ``plant.contact_wrench`` at that step, computed after the run so that
 the control loop does no logging arithmetic it does not need).
-Controller: ``qp_ok``, ``fallback``, ``relaxed`` (N,) bools, ``ctrl_us`` (N,) step time,
+Controller: ``qp_ok``, ``fallback``, ``relaxed``, ``qp_direct`` (N,) bools (``qp_direct``: the
+QP's inactive-set optimum answered the step, no back-end call), ``ctrl_us`` (N,) step time,
 ``min_margin`` (N,), ``res/<task>`` (N,) task residual norms. Behaviours add their own keys
 through ``extra_log`` (e.g. ``ref/<name>``).
 """
@@ -20,6 +21,8 @@ from __future__ import annotations
 from collections import defaultdict
 
 import numpy as np
+
+from wbc.solvers import INACTIVE_SET_STATUS
 
 
 class RunLog:
@@ -47,6 +50,7 @@ class RunLog:
         r["qp_ok"].append(bool(st.ok))
         r["fallback"].append(bool(st.fallback))
         r["relaxed"].append(bool(st.relaxed))
+        r["qp_direct"].append(st.qp_status == INACTIVE_SET_STATUS)
         r["ctrl_us"].append(st.timings_us.get("total", np.nan))
         r["min_margin"].append(st.min_contact_margin())
         if st.fallback:

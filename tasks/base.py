@@ -70,14 +70,7 @@ class Task:
 
 
 class MotionTask(Task):
-    """A task on a coordinate x of the robot; gives (J, J̇q̇, f*) at the current state.
-
-    ``selection``: None, or a slice / index array over q̇ when J is those rows of the identity
-    (a joint-space task). Informational: the formulation stacks every motion task's J into
-    one product, in which such rows give M Sᵀ's rows exactly.
-    """
-
-    selection = None
+    """A task on a coordinate x of the robot; gives (J, J̇q̇, f*) at the current state."""
 
     def __init__(self, name: str, dim: int, *, kp=100.0, kd=None, **kwargs):
         super().__init__(name, dim, **kwargs)

@@ -34,8 +34,6 @@ class PostureTask(MotionTask):
         # contiguous joints (the default: every actuated joint) read as views, not copies
         self._sel_v = _as_slice(self.idx_v)
         self._sel_q = _as_slice(self.idx_q)
-        #: J is the rows ``selection`` of the identity (see MotionTask)
-        self.selection = self._sel_v
         self._zero = np.zeros(len(names))
         self._zero.setflags(write=False)
         self._J = np.zeros((len(names), robot.nv))

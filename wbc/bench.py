@@ -208,21 +208,18 @@ def run(steps: int = 2000, warmup: int = 200, cases=CASES, backends=BACKENDS, ha
                                                     "repeat": repeat}, "cases": {}}
     for case in cases:
         res = {}
-        variants = [("closed_form", "closed_form", None, False)]
-        for b in backends:
-            variants.append((f"qp_{b}", "qp", b, False))
+        # (key, controller, back-end, hard motion tasks, inactive-set shortcut)
+        variants = [("closed_form", "closed_form", None, False, True)]
+        variants += [(f"qp_{b}", "qp", b, False, True) for b in backends]
         if hard_variant:
-            for b in backends:
-                variants.append((f"qp_{b}_hard", "qp", b, True))
+            variants += [(f"qp_{b}_hard", "qp", b, True, True) for b in backends]
         if backend_variant:
-            for b in backends:
-                variants.append((f"qp_{b}_backend", "qp", b, None))
+            variants += [(f"qp_{b}_backend", "qp", b, False, False) for b in backends]
         # repetitions round-robin over the variants (a slow phase of the machine then hits
         # every variant alike), a fresh controller per run, the run with the lowest median kept
         for _ in range(max(1, repeat)):
-            for key, kind, backend, hard in variants:
-                # hard None: the soft problem with every step solved by the back-end (no shortcut)
-                ctrl, q0 = build_case(robot, case, kind, backend or "proxsuite", bool(hard), shortcut=hard is not None)
+            for key, kind, backend, hard, shortcut in variants:
+                ctrl, q0 = build_case(robot, case, kind, backend or "proxsuite", hard, shortcut=shortcut)
                 r = run_controller(robot, ctrl, q0, steps, warmup)
                 if key not in res or r["median_us"] < res[key]["median_us"]:
                     res[key] = r
@@ -245,7 +242,7 @@ def format_table(result: dict) -> str:
             parts = " ".join(
                 f"{(str(round(r['parts'][c]['median_us'])) + '/' + str(round(r['parts'][c]['p95_us']))) if c in r['parts'] else '-':>13}"
                 for c in cols)
-            direct = f"{r['direct_fraction']:7.0%}" if "direct_fraction" in r else "      -"
+            direct = f"{'-' if ctrl == 'closed_form' else format(r['direct_fraction'], '.0%'):>7}"
             lines.append(f"{case:<20} {ctrl:<21} {r['median_us']:7.0f} {r['p95_us']:7.0f} | {parts} "
                          f"{r['median_iterations']:6.0f} {r['ok_fraction']:4.0%} {direct}")
     return "\n".join(lines)
@@ -260,7 +257,7 @@ def markdown_table(result: dict) -> str:
     for case, res in result["cases"].items():
         for ctrl, r in res.items():
             parts = " | ".join(str(round(r["parts"][c]["median_us"])) if c in r["parts"] else "-" for c, _ in cols)
-            direct = f"{r['direct_fraction']:.0%}" if "direct_fraction" in r and not ctrl.startswith("closed") else "-"
+            direct = "-" if ctrl == "closed_form" else f"{r['direct_fraction']:.0%}"
             lines.append(f"| {case} | {ctrl} | {r['median_us']:.0f} | {r['p95_us']:.0f} | {parts} | {direct} |")
     return "\n".join(lines)
 

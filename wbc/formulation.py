@@ -61,8 +61,6 @@ class TorqueProblem:
     # the motion tasks' rows stacked in task order (their TaskRows.Y / .r are views of these)
     Y_motion: np.ndarray | None = None
     r_motion: np.ndarray | None = None
-    # first row of each task in Y_motion when every task is a motion task, else None
-    motion_offsets: list | None = None
     # every task's rows stacked, motion tasks first (Y_motion is its top), then force tasks;
     # row_order: the TaskRows in that order, row_offsets: the first row of each
     Y_all: np.ndarray | None = None
@@ -147,7 +145,6 @@ def build_problem(robot, contacts, tasks) -> TorqueProblem:
         prob.tasks = [next(it_f) if t.is_force_task else next(it_m) for t in tasks]
     else:
         prob.tasks = rows_m
-        prob.motion_offsets = offsets
     if contacts:
         prob.C, prob.d = contact_inequalities(cd.contacts, prob.margin_constants)
     return prob

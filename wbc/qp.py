@@ -46,8 +46,9 @@ Solving. Each level first computes its minimiser under its equalities alone (KKT
 inequality inactive: a Cholesky factor of H, and one of A H⁻¹ Aᵀ with hard tasks or the locks
 of higher levels, :func:`~wbc.solvers.inactive_set_solution`). When that point satisfies every
 inequality it is the level's exact optimum and the back-end is not called; otherwise the
-back-end solves the level (``inactive_shortcut=False`` always calls it). Standing, 100 % of
-the steps take the first path; walking, 86 %.
+back-end solves the level (``inactive_shortcut=False`` always calls it). In the simulations'
+``metrics.json`` (``qp_direct_fraction``): the 7 s stand with two pushes 94 % of the steps take
+the first path, the 10-step walk 83 %.
 
 Failures (each named in ``status.message``; the command is never NaN):
 
@@ -327,7 +328,7 @@ class QPController(Controller):
         its tasks: the weights then follow ``row_order``), or (None, None, None)."""
         if not rows_list:
             return None, None, None
-        if rows_list is prob.tasks and getattr(prob, "Y_all", None) is not None:
+        if rows_list is prob.tasks:
             rows_list, Y, r = prob.row_order, prob.Y_all, prob.r_all  # all tasks: the stacked rows
         elif len(rows_list) == 1:
             Y, r = rows_list[0].Y, rows_list[0].r

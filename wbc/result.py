@@ -122,9 +122,8 @@ def fast_report(tau, prob, contacts, status: ControlStatus, f=None) -> ControlRe
         i += dim
     res = status.task_residuals
     tasks = prob.tasks
-    Y_all = getattr(prob, "Y_all", None)  # every task's rows stacked (motion tasks first)
-    if Y_all is not None and len(tasks) > 1:
-        e = Y_all @ tau
+    if len(tasks) > 1:  # every task's rows stacked in prob.Y_all (motion tasks first)
+        e = prob.Y_all @ tau
         e -= prob.r_all
         e *= e
         for rows, v in zip(prob.row_order, np.add.reduceat(e, prob.row_offsets).tolist()):

@@ -166,6 +166,7 @@ def base_metrics(beh, log, *, fell, fell_at, wall_time) -> dict:
                                              and np.percentile(ctrl, 95) <= CONTROL_STEP_BOUND_US["p95"]),
         "qp_failures": int(np.sum(~log["qp_ok"])),
         "fallbacks": int(np.sum(log["fallback"])),
+        "qp_direct_fraction": float(np.mean(log["qp_direct"])) if len(t) else 0.0,
         "first_failures": [{"t": t_, "message": msg} for t_, msg in log.failures[:5]],
         "real_time_factor": duration / wall_time if wall_time > 0 else None,
         "contacts": per_contact,
