@@ -22,6 +22,7 @@ from wbc.exceptions import WbcError
 
 from .log import RunLog
 from .plant import PyBulletPlant
+from .replay import RecordingPlant, replay_controller_times
 
 
 @dataclass
@@ -60,6 +61,10 @@ class RunConfig:
     out: Path | None = None
     quiet: bool = False
     stop_on_fall: bool = True
+    #: a function returning a fresh behaviour built like the run's: after the run, the control
+    #: steps are replayed back to back without the plant (:mod:`sims.replay`), for the
+    #: controller's cost in the benchmark's conditions (metrics ``controller_time_replayed_us``)
+    replay_factory: object = None
 
 
 class Runner:
@@ -76,7 +81,8 @@ class Runner:
         cfg, plant, beh = self.config, self.plant, self.behaviour
         q0, v0 = beh.initial_state()
         plant.reset(q0, v0)
-        beh.setup_scene(plant)
+        beh_plant = plant if cfg.replay_factory is None else RecordingPlant(plant)  # what the behaviour sees
+        beh.setup_scene(beh_plant)
         for p in cfg.pushes:
             plant.add_push(p.link, p.force, p.duration, p.start)
         n_steps = int(round(cfg.duration / cfg.dt))
@@ -104,7 +110,7 @@ class Runner:
                 t0 = pc()
                 q, v = plant.state()
                 t1 = pc()
-                beh.update(t, q, v, plant)
+                beh.update(t, q, v, beh_plant)
                 t2 = pc()
                 res = beh.controller.compute(q, v)
                 t3 = pc()
@@ -136,9 +142,15 @@ class Runner:
         gc.unfreeze()
         log.finish()
         self.log = log
+        if cfg.replay_factory is not None and len(log.data["t"]):
+            d = log.data
+            d["ctrl_replay_us"], self.replay_max_dtau = replay_controller_times(
+                cfg.replay_factory(), d["t"], d["q"], d["v"], beh_plant.answers, tau=d["tau"], quiet=cfg.quiet)
         metrics = beh.metrics(log, fell=fell_at is not None, fell_at=fell_at, wall_time=wall)
         n_done = max(1, len(log.rows["t"]))
         # mean wall time per control step of each part of the loop (what the real-time factor is made of)
+        if "ctrl_replay_us" in log:
+            metrics["replay_max_torque_difference_nm"] = self.replay_max_dtau
         metrics["loop_time_us"] = {k: float(x / n_done * 1e6) for k, x in
                                    zip(("state", "behaviour", "controller", "logging", "plant_step"), loop)}
         if recorder is not None:

@@ -111,6 +111,50 @@ class MotionTask(Task):
         J = self.jacobian(robot)
         return J, self.drift(robot), self.desired_acceleration(robot, J)
 
+    def pd_terms(self, robot):
+        """(J, J̇q̇, e) such that :meth:`compute` is (J, J̇q̇, ẍ_ref + K_d(ẋ_ref − J q̇) + K_p e),
+        or None when this task's f* is not that law (a subclass with its own ``compute``,
+        ``desired_acceleration`` or ``velocity``).
+
+        The formulation evaluates the PD law (21) once for the rows of every task that gives
+        its terms (one product J q̇ for all of them), instead of once per task; it calls
+        :meth:`compute` for the others. Called only after ``robot.update``."""
+        if not pd_stackable(type(self)):
+            return None
+        return self.jacobian(robot), self.drift(robot), self.error(robot)
+
+
+#: compute() implementations equal to the PD law of pd_terms(), with the methods a subclass
+#: must not override for that to stay true (see :func:`pd_stackable`)
+_PD_COMPUTES: dict = {}
+_PD_STACKABLE: dict = {}
+
+
+def register_pd_compute(cls, *keep: str) -> None:
+    """Declare that ``cls.compute`` returns (J, J̇q̇, PD law) for ``cls.pd_terms``'s terms as long
+    as ``desired_acceleration`` and the methods named in ``keep`` are ``cls``'s own."""
+    _PD_COMPUTES[cls.__dict__["compute"]] = (cls, ("desired_acceleration", *keep))
+    _PD_STACKABLE.clear()
+
+
+def pd_stackable(cls) -> bool:
+    """Whether the tasks of class ``cls`` may have their f* evaluated by the stacked PD law
+    (checked once per class): its ``compute`` is a registered one, its ``pd_terms`` comes from
+    the same class and none of the methods that law relies on is overridden below it."""
+    ok = _PD_STACKABLE.get(cls)
+    if ok is None:
+        entry = _PD_COMPUTES.get(cls.compute)
+        ok = False
+        if entry is not None:
+            base, keep = entry
+            owner = next((k for k in cls.__mro__ if "pd_terms" in k.__dict__), None)
+            ok = owner is not None and issubclass(base, owner) and all(getattr(cls, m) is getattr(base, m) for m in keep)
+        _PD_STACKABLE[cls] = ok
+    return ok
+
+
+register_pd_compute(MotionTask)  # compute and pd_terms read the same jacobian/drift/error
+
 
 class ForceTask(Task):
     """Desired values of linear combinations of contact forces: G f_c = target.

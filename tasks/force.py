@@ -43,16 +43,16 @@ class ContactForceTask(ForceTask):
         return G, self.target
 
 
-def _orthonormal_complement(a) -> np.ndarray:
-    """Two unit vectors orthogonal to the unit vector ``a`` and to each other (2×3), in
-    plain floats: NumPy's per-call cost dominates on 3-vectors."""
+def _orthonormal_complement(a) -> tuple:
+    """Two unit vectors orthogonal to the unit vector ``a`` and to each other (as two
+    3-tuples), in plain floats: NumPy's per-call cost dominates on 3-vectors."""
     ax, ay, az = float(a[0]), float(a[1]), float(a[2])
     hx, hy = (1.0, 0.0) if abs(ax) < 0.9 else (0.0, 1.0)
     d = ax * hx + ay * hy
     e1x, e1y, e1z = hx - ax * d, hy - ay * d, -az * d
     n = math.sqrt(e1x * e1x + e1y * e1y + e1z * e1z)
     e1x, e1y, e1z = e1x / n, e1y / n, e1z / n
-    return np.array([[e1x, e1y, e1z], [ay * e1z - az * e1y, az * e1x - ax * e1z, ax * e1y - ay * e1x]])
+    return (e1x, e1y, e1z), (ay * e1z - az * e1y, az * e1x - ax * e1z, ax * e1y - ay * e1x)
 
 
 class FootMomentTask(ForceTask):
@@ -71,10 +71,12 @@ class FootMomentTask(ForceTask):
         self.left, self.right = left_contact, right_contact
 
     def rows(self, robot, contacts):
-        # plain floats on 3-vectors and 3×3 rotations: NumPy's per-call cost dominates there
-        pl = robot.frame_placement(self.left.frame_id(robot))
-        pr = robot.frame_placement(self.right.frame_id(robot))
-        dx, dy, dz = (pl.translation - pr.translation).tolist()
+        # plain floats on 3-vectors and 3×3 rotations, G filled entry by entry: NumPy's
+        # per-call cost dominates at this size
+        oMf = robot.data.oMf
+        pl, pr = oMf[self.left.frame_id(robot)], oMf[self.right.frame_id(robot)]
+        (lx, ly, lz), (rx, ry, rz) = pl.translation.tolist(), pr.translation.tolist()
+        dx, dy, dz = lx - rx, ly - ry, lz - rz
         n = math.sqrt(dx * dx + dy * dy + dz * dz)
         dx, dy, dz = dx / n, dy / n, dz / n
         G = np.zeros((4, sum(c.dim for c in contacts)))
@@ -84,7 +86,10 @@ class FootMomentTask(ForceTask):
             # the foot-to-foot axis in this foot's frame, Rᵀ a
             a = (r00 * dx + r10 * dy + r20 * dz, r01 * dx + r11 * dy + r21 * dz, r02 * dx + r12 * dy + r22 * dz)
             off = contact_offset(contacts, contact) + 3
-            G[r : r + 2, off : off + 3] = _orthonormal_complement(a)  # two unit vectors ⟂ a
+            e1, e2 = _orthonormal_complement(a)  # two unit vectors ⟂ a
+            row1, row2 = G[r], G[r + 1]
+            row1[off], row1[off + 1], row1[off + 2] = e1
+            row2[off], row2[off + 1], row2[off + 2] = e2
             r += 2
         return G, np.zeros(4)
 
@@ -114,19 +119,21 @@ class FootShearTask(ForceTask):
 
     def rows(self, robot, contacts):
         G = np.zeros((2, sum(c.dim for c in contacts)))
-        pl = robot.frame_placement(self.left.frame_id(robot))
-        pr = robot.frame_placement(self.right.frame_id(robot))
-        ax, ay, _ = (pl.translation - pr.translation).tolist()
+        oMf = robot.data.oMf
+        pl, pr = oMf[self.left.frame_id(robot)], oMf[self.right.frame_id(robot)]
+        (lx, ly, _), (rx, ry, _) = pl.translation.tolist(), pr.translation.tolist()
+        ax, ay = lx - rx, ly - ry
         n = max(math.sqrt(ax * ax + ay * ay), 1e-9)
         ax, ay = ax / n, ay / n  # e₁ = (ax, ay, 0) along the axis, e₂ = (−ay, ax, 0) across it
         n_l, n_r = (max(float(x), 0.0) for x in self.loads)
         total = max(n_l + n_r, 1e-9)
+        row1, row2 = G[0], G[1]
         for contact, place, coef in ((self.left, pl, n_r / total), (self.right, pr, -n_l / total)):
             (r00, r01, r02), (r10, r11, r12), _ = place.rotation.tolist()
             off = contact_offset(contacts, contact)
             # coef · eᵀ R [Fx Fy Fz] for e = e₁, e₂
-            G[:, off:off + 3] = ((coef * (ax * r00 + ay * r10), coef * (ax * r01 + ay * r11), coef * (ax * r02 + ay * r12)),
-                                 (coef * (ax * r10 - ay * r00), coef * (ax * r11 - ay * r01), coef * (ax * r12 - ay * r02)))
+            row1[off], row1[off + 1], row1[off + 2] = coef * (ax * r00 + ay * r10), coef * (ax * r01 + ay * r11), coef * (ax * r02 + ay * r12)
+            row2[off], row2[off + 1], row2[off + 2] = coef * (ax * r10 - ay * r00), coef * (ax * r11 - ay * r01), coef * (ax * r12 - ay * r02)
         return G, np.zeros(2)
 
     def __repr__(self):

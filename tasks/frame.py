@@ -13,7 +13,7 @@ import pinocchio as pin
 from wbc.exceptions import DimensionError
 from wbc.robot import WORLD_ALIGNED
 
-from .base import MotionTask, _vec
+from .base import MotionTask, _vec, pd_stackable, register_pd_compute
 
 
 def _rotation(value) -> np.ndarray:
@@ -61,6 +61,23 @@ class _FrameTask(MotionTask):
             a = a[self._rows]
         return J, a, self.desired_acceleration(robot, J)
 
+    def pd_terms(self, robot):
+        """(J, J̇q̇, e) of :meth:`compute` (see :meth:`MotionTask.pd_terms`), read from
+        Pinocchio's data directly: the formulation calls it right after ``robot.update``."""
+        cls = type(self)
+        if not pd_stackable(cls):
+            return None
+        if cls.jacobian is not _FrameTask.jacobian or cls.drift is not _FrameTask.drift:
+            return super().pd_terms(robot)
+        fid = self._fid if self._fid is not None else self._frame(robot)
+        model, data = robot.model, robot.data
+        J = pin.getFrameJacobian(model, data, fid, WORLD_ALIGNED)
+        a = pin.getFrameClassicalAcceleration(model, data, fid, WORLD_ALIGNED).vector
+        if self.dim != 6:
+            J = J[self._rows]
+            a = a[self._rows]
+        return J, a, self.error(robot)
+
     def jacobian(self, robot):
         return robot.frame_jacobian(self._frame(robot), WORLD_ALIGNED)[self._rows]
 
@@ -73,6 +90,9 @@ class _FrameTask(MotionTask):
     def _rot_error(self, robot):
         R = robot.frame_placement(self._frame(robot)).rotation
         return pin.log3(self._ensure_target(robot).rotation @ R.T)
+
+
+register_pd_compute(_FrameTask)
 
 
 class FramePositionTask(_FrameTask):

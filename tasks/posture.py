@@ -6,7 +6,7 @@ import numpy as np
 
 from wbc.exceptions import UnknownFrameError
 
-from .base import MotionTask, _vec
+from .base import MotionTask, _vec, pd_stackable, register_pd_compute
 
 
 class PostureTask(MotionTask):
@@ -62,6 +62,13 @@ class PostureTask(MotionTask):
     def compute(self, robot):
         """(J, J̇q̇ = 0, f*), with q̇ read from the joints (no product with the constant J)."""
         return self._J, self._zero, self.desired_acceleration(robot)
+
+    def pd_terms(self, robot):
+        """(J, 0, e) of :meth:`compute`: J's rows of the identity make J q̇ the joint rates exactly."""
+        return (self._J, self._zero, self.error(robot)) if pd_stackable(type(self)) else None
+
+
+register_pd_compute(PostureTask, "velocity")
 
 
 def _as_slice(idx: np.ndarray):

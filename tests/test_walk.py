@@ -10,17 +10,18 @@ from sims.behaviours import Walk
 from sims.runner import PushSpec, RunConfig, Runner
 
 
-def walk(steps=4, pushes=(), **kwargs):
+def walk(steps=4, pushes=(), replay=False, **kwargs):
     beh = Walk(wbc.load_robot("talos"), steps=steps, **kwargs)
     beh.pushes = list(pushes)
-    runner = Runner(beh, RunConfig(duration=beh.duration, pushes=list(pushes), quiet=True))
+    factory = (lambda: Walk(wbc.load_robot("talos"), steps=steps, **kwargs)) if replay else None
+    runner = Runner(beh, RunConfig(duration=beh.duration, pushes=list(pushes), quiet=True, replay_factory=factory))
     metrics = runner.run()
     return beh, metrics, runner.log
 
 
 @pytest.fixture(scope="module")
 def four_steps():
-    return walk(4)
+    return walk(4, replay=True)
 
 
 def test_talos_walks_four_steps_forward(four_steps):
@@ -36,6 +37,39 @@ def test_talos_walks_four_steps_forward(four_steps):
     # both solve paths are exercised: most steps have no active inequality (the QP's exact
     # inactive-set optimum answers), the others (CoP bounds around the ramps) go to ProxSuite
     assert 0.5 < m["qp_direct_fraction"] < 1.0
+
+
+def test_controller_time_is_reported_in_the_loop_and_replayed(four_steps):
+    """The replay (sims.replay) gives a fresh behaviour the run's states and plant answers:
+    it must solve the run's own problems (the same torques, to round-off: a fresh ProxSuite
+    object may differ in the last bits), so its times are the controller's own cost during
+    this walk, back to back as in the benchmark."""
+    beh, m, log = four_steps
+    assert m["replay_max_torque_difference_nm"] < 1e-6
+    for key in ("controller_time_us", "controller_time_replayed_us"):
+        assert 0 < m[key]["median"] <= m[key]["p95"] < 1e5
+    assert log["ctrl_replay_us"].shape == log["ctrl_us"].shape
+    assert isinstance(m["controller_time_replayed_within_bound"], bool)
+
+
+def test_replay_plant_names_a_call_the_run_did_not_make():
+    from sims.replay import RecordingPlant, ReplayPlant
+
+    class Plant:
+        def contact_wrench(self, frame):
+            return np.full(6, len(frame), dtype=float)
+
+    rec = RecordingPlant(Plant())
+    first = rec.contact_wrench("ab")
+    rec.contact_wrench("abc")
+    first[0] = -1.0  # the recording holds copies
+    replay = ReplayPlant(rec.answers)
+    np.testing.assert_array_equal(replay.contact_wrench("anything"), np.full(6, 2.0))
+    np.testing.assert_array_equal(replay.contact_wrench("anything"), np.full(6, 3.0))
+    with pytest.raises(wbc.WbcError, match="more often"):
+        replay.contact_wrench("x")
+    with pytest.raises(wbc.WbcError, match="links_in_contact"):
+        replay.links_in_contact("x")
 
 
 def test_touchdowns_land_on_the_planned_footsteps(four_steps):

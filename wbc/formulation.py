@@ -93,25 +93,46 @@ def build_problem(robot, contacts, tasks) -> TorqueProblem:
     F_tau = cd.Jcbar_T[:, act]
     f0 = -cd.f_bias
     prob = TorqueProblem(cd, MS, W, F_tau, f0, cd.Mnle[act])
-    motion, force, mtasks, ftasks = [], [], [], []
+    force, mtasks, ftasks = [], [], []
+    Js, drifts = [], []
+    kps, kds, errs, vrefs, arefs = [], [], [], [], []  # the PD law's terms, per task (see below)
     for task in tasks:
         if task.is_force_task:
             force.append(task.rows(robot, cd.contacts))
             ftasks.append(task)
+            continue
+        mtasks.append(task)
+        terms = task.pd_terms(robot) if hasattr(task, "pd_terms") else None
+        if terms is None:  # a task with its own f*: the law below with K = 0, ẍ_ref = f*
+            J, drift, f_star = task.compute(robot)
+            zero = np.zeros(len(f_star))
+            kps.append(zero), kds.append(zero), errs.append(zero), vrefs.append(zero), arefs.append(f_star)
         else:
-            motion.append(task.compute(robot))
-            mtasks.append(task)
-    n_m = sum(len(m[2]) for m in motion)
+            J, drift, e = terms
+            kps.append(task.kp), kds.append(task.kd), errs.append(e), vrefs.append(task.vel_ref), arefs.append(task.acc_ref)
+        Js.append(J)
+        drifts.append(drift)
+    n_m = sum(len(a) for a in arefs)
     n_f = sum(len(f[1]) for f in force)
     Y_all = np.empty((n_m + n_f, MS.shape[1]))
     r_all = np.empty(n_m + n_f)
-    if motion:
-        if len(motion) == 1:
-            J_m, d_m, fs_m = motion[0]
+    fs_m = None
+    if mtasks:
+        if len(mtasks) == 1:
+            J_m, d_m = Js[0], drifts[0]
+            kp, kd, e, vref, fs_m = kps[0], kds[0], errs[0], vrefs[0], arefs[0].copy()
         else:
-            J_m = np.concatenate([m[0] for m in motion])
-            d_m = np.concatenate([m[1] for m in motion])
-            fs_m = np.concatenate([m[2] for m in motion])
+            cat = np.concatenate
+            J_m, d_m = cat(Js), cat(drifts)
+            kp, kd, e, vref, fs_m = cat(kps), cat(kds), cat(errs), cat(vrefs), cat(arefs)
+        # f* = ẍ_ref + K_d (ẋ_ref − J q̇) + K_p e, eq. (21), for every motion task's rows at once
+        # (the same operations in the same order as MotionTask.desired_acceleration)
+        xd = J_m @ robot.v
+        np.subtract(vref, xd, out=xd)
+        xd *= kd
+        fs_m += xd
+        e = kp * e
+        fs_m += e
         np.matmul(J_m, MS, out=Y_all[:n_m])
         d_m = d_m + J_m @ cd.qdd0
         np.subtract(fs_m, d_m, out=r_all[:n_m])
@@ -128,10 +149,10 @@ def build_problem(robot, contacts, tasks) -> TorqueProblem:
     offsets = []
     rows_m, rows_f = [], []
     i = 0
-    for task, (J, drift, f_star) in zip(mtasks, motion):
-        m = len(f_star)
+    for task, J, drift, a in zip(mtasks, Js, drifts, arefs):
+        m = len(a)
         offsets.append(i)
-        rows_m.append(TaskRows(task, Y_all[i : i + m], r_all[i : i + m], J, drift, f_star))
+        rows_m.append(TaskRows(task, Y_all[i : i + m], r_all[i : i + m], J, drift, fs_m[i : i + m]))
         i += m
     for task, (G, target) in zip(ftasks, force):
         m = len(target)

@@ -25,6 +25,10 @@ class Behaviour:
     ground_friction = 1.0
     #: None: the behaviour decides (``self.duration``); a number: the CLI default [s].
     default_duration: float | None = 5.0
+    #: replay the run's control steps without the plant afterwards (``--replay-timing``
+    #: default; see :mod:`sims.replay`): only for behaviours that use the plant in
+    #: ``setup_scene`` and ``update`` alone
+    replay_timing = False
 
     @classmethod
     def add_arguments(cls, parser) -> None:
@@ -162,8 +166,8 @@ def base_metrics(beh, log, *, fell, fell_at, wall_time) -> dict:
                                           "max": float(np.max(rel)) if rel.size else None},
         "controller_time_us": {"median": float(np.median(ctrl)), "p95": float(np.percentile(ctrl, 95))},
         "controller_time_bound_us": dict(CONTROL_STEP_BOUND_US),
-        "controller_time_within_bound": bool(np.median(ctrl) <= CONTROL_STEP_BOUND_US["median"]
-                                             and np.percentile(ctrl, 95) <= CONTROL_STEP_BOUND_US["p95"]),
+        "controller_time_within_bound": _within_bound(ctrl),
+        **_replayed_time(log),
         "qp_failures": int(np.sum(~log["qp_ok"])),
         "fallbacks": int(np.sum(log["fallback"])),
         "qp_direct_fraction": float(np.mean(log["qp_direct"])) if len(t) else 0.0,
@@ -171,3 +175,17 @@ def base_metrics(beh, log, *, fell, fell_at, wall_time) -> dict:
         "real_time_factor": duration / wall_time if wall_time > 0 else None,
         "contacts": per_contact,
     }
+
+
+def _within_bound(times) -> bool:
+    return bool(np.median(times) <= CONTROL_STEP_BOUND_US["median"] and np.percentile(times, 95) <= CONTROL_STEP_BOUND_US["p95"])
+
+
+def _replayed_time(log) -> dict:
+    """The controller time of the run's steps replayed back to back (:mod:`sims.replay`), when
+    the run recorded it: the benchmark's conditions, the QP issue's bound's own."""
+    if "ctrl_replay_us" not in log:
+        return {}
+    rep = log["ctrl_replay_us"]
+    return {"controller_time_replayed_us": {"median": float(np.median(rep)), "p95": float(np.percentile(rep, 95))},
+            "controller_time_replayed_within_bound": _within_bound(rep)}

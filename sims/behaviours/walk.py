@@ -75,6 +75,7 @@ class Walk(Behaviour):
     name = "walk"
     help = "walk N steps forward / turning (§V-B)"
     default_duration = None
+    replay_timing = True  # the plant is used in update alone (touch-down: the measured normal force)
 
     @classmethod
     def add_arguments(cls, parser) -> None:

@@ -1,0 +1,95 @@
+"""A run's control steps replayed without the plant: the controller's cost back to back.
+
+In the control loop every step follows a PyBullet step, and that step evicts the
+controller's data from the CPU caches: Pinocchio's calls take 2.5–3× longer in the loop
+than back to back, and sweeping a 4 MB array between two steps costs the controller as much
+as the PyBullet step does. The benchmark (``python -m wbc.bench``), like the peers' figures
+the QP issue's bound comes from, runs steps back to back. To compare like with like the
+runner records what the behaviour asks the plant (:class:`RecordingPlant`), and afterwards
+a fresh behaviour, built the same way, receives the run's own (t, q, v) and the recorded
+answers in order (:class:`ReplayPlant`); its controller's ``compute`` is timed exactly as
+in the loop, with nothing in between. The behaviour's decisions (contact switches, task
+changes) are the run's, so the controller solves the run's own problems.
+"""
+
+from __future__ import annotations
+
+import gc
+import sys
+from collections import defaultdict, deque
+
+import numpy as np
+
+from wbc.exceptions import WbcError
+
+
+class RecordingPlant:
+    """Forwards everything to ``plant`` and records the result of every method call, per
+    method name, in call order (the answers :class:`ReplayPlant` gives back)."""
+
+    def __init__(self, plant):
+        self._plant = plant
+        self.answers: dict[str, list] = defaultdict(list)
+
+    def __getattr__(self, name):
+        attr = getattr(self._plant, name)
+        if not callable(attr):
+            return attr
+        answers = self.answers[name]
+
+        def call(*args, **kwargs):
+            out = attr(*args, **kwargs)
+            answers.append(out.copy() if isinstance(out, np.ndarray) else out)
+            return out
+
+        return call
+
+
+class ReplayPlant:
+    """Answers each method call with the next recorded result of that method."""
+
+    def __init__(self, answers: dict[str, list]):
+        self._answers = {name: deque(vals) for name, vals in answers.items()}
+
+    def __getattr__(self, name):
+        queue = self._answers.get(name)
+        if queue is None:
+            raise WbcError(f"replay: the behaviour asked the plant for {name!r}, which the run did not record")
+
+        def call(*args, **kwargs):
+            if not queue:
+                raise WbcError(f"replay: the behaviour called plant.{name} more often than in the run")
+            return queue.popleft()
+
+        return call
+
+
+def replay_controller_times(behaviour, t, q, v, answers, tau=None, quiet: bool = False):
+    """(times, max_dtau): the controller's ``compute`` time (µs, ``status.timings_us["total"]``
+    as in the run's log) of each recorded step (t, q, v), back to back, and the largest
+    difference between the replayed torque and the run's ``tau`` (N·m; None without ``tau``):
+    near 0 when the replay solved the run's own problems.
+
+    ``behaviour``: a fresh behaviour built like the run's; ``answers``: the run's
+    :attr:`RecordingPlant.answers` (scene set-up included)."""
+    plant = ReplayPlant(answers)
+    behaviour.initial_state()
+    behaviour.setup_scene(plant)
+    ctrl = behaviour.controller
+    out = np.empty(len(t))
+    dtau = 0.0
+    if not quiet:
+        print(f"  [{behaviour.name}] replaying {len(t)} control steps without the plant (controller time back to back)",
+              file=sys.stderr, flush=True)
+    gc.collect()
+    gc.freeze()  # as in the run's loop: no full collection inside a step
+    try:
+        for i in range(len(t)):
+            behaviour.update(float(t[i]), q[i], v[i], plant)
+            res = ctrl.compute(q[i], v[i])
+            out[i] = res.status.timings_us.get("total", np.nan)  # as the run's ctrl_us
+            if tau is not None:
+                dtau = max(dtau, float(np.max(np.abs(res.tau - tau[i]))))
+    finally:
+        gc.unfreeze()
+    return out, (dtau if tau is not None else None)
