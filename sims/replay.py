@@ -28,8 +28,11 @@ class RecordingPlant:
     method name, in call order (the answers :class:`ReplayPlant` gives back)."""
 
     def __init__(self, plant):
-        self._plant = plant
-        self.answers: dict[str, list] = defaultdict(list)
+        object.__setattr__(self, "_plant", plant)
+        object.__setattr__(self, "answers", defaultdict(list))
+
+    def __setattr__(self, name, value):  # e.g. a behaviour replacing plant.render: the plant's
+        setattr(self._plant, name, value)
 
     def __getattr__(self, name):
         attr = getattr(self._plant, name)

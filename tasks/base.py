@@ -6,7 +6,8 @@ A motion task is a coordinate x with ẋ = J q̇ (13) and a desired acceleration
 
 so that, with ẍ = J q̈ + J̇q̇, achieving the task means  J q̈ = f* − J̇q̇.  Subclasses implement
 ``error``/``velocity``/``jacobian``/``drift`` for their coordinate; the base class turns them
-into (J, J̇q̇, f*) once. Tasks stack by concatenation (§III-A); each carries a ``priority``
+into (J, J̇q̇, f*) once (``compute``), or gives the formulation (J, J̇q̇, e) (``pd_terms``) so
+that it evaluates the PD law for every task's rows at once. Tasks stack by concatenation (§III-A); each carries a ``priority``
 (0 first) and a ``weight`` used by the QP, and ``hard=True`` makes it an equality there.
 
 A force task (:class:`ForceTask`) asks instead for values of contact-force components:

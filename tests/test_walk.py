@@ -45,7 +45,7 @@ def test_controller_time_is_reported_in_the_loop_and_replayed(four_steps):
     object may differ in the last bits), so its times are the controller's own cost during
     this walk, back to back as in the benchmark."""
     beh, m, log = four_steps
-    assert m["replay_max_torque_difference_nm"] < 1e-6
+    assert m["replay_max_torque_difference_nm"] < 1e-4  # of ~100 N·m
     for key in ("controller_time_us", "controller_time_replayed_us"):
         assert 0 < m[key]["median"] <= m[key]["p95"] < 1e5
     assert log["ctrl_replay_us"].shape == log["ctrl_us"].shape

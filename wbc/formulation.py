@@ -77,28 +77,47 @@ class TorqueProblem:
         return self.F_tau @ tau + self.f0
 
 
-def build_problem(robot, contacts, tasks) -> TorqueProblem:
-    """Assemble the torque-space maps at the robot's current state (after ``update``).
+@dataclass
+class TaskTerms:
+    """Every task's terms at one state, stacked (motion tasks first, then force tasks):
+    ``J_m``, ``d_m`` (J̇q̇), ``fs_m`` (f* of (21)) for the motion rows, ``G_f``, ``t_f`` for the
+    force rows (None when there are none); per task in ``row_order`` its first row
+    (``row_offsets``) and row count (``row_counts``); ``Js``, ``drifts``, ``forces`` the
+    per-task blocks."""
 
-    Every task's rows are views of two stacked arrays, each built by one product: the motion
-    tasks' (J stacked, Y = J M Sᵀ, r = f* − (J̇q̇ + J q̈₀); a joint-space task's J is rows of the
-    identity, so its Y rows are M Sᵀ's exactly) and, below them, the force tasks' (G stacked,
-    Y = G F_τ, r = t − G f₀). ``prob.Y_all``/``r_all`` hold both, motion rows first, with each
-    task's first row in ``prob.row_offsets`` (in ``prob.row_order``: motion tasks, then force
-    tasks, each in the given order)."""
-    cd = contact_dynamics(robot, contacts)
-    act = getattr(robot, "actuated_index", robot.actuated_dofs)  # a slice when contiguous: views
-    MS = cd.M[:, act]
-    W = MS[act]
-    F_tau = cd.Jcbar_T[:, act]
-    f0 = -cd.f_bias
-    prob = TorqueProblem(cd, MS, W, F_tau, f0, cd.Mnle[act])
+    mtasks: list
+    ftasks: list
+    Js: list
+    drifts: list
+    forces: list
+    J_m: np.ndarray | None
+    d_m: np.ndarray | None
+    fs_m: np.ndarray | None
+    G_f: np.ndarray | None
+    t_f: np.ndarray | None
+    row_order: list
+    row_offsets: list
+    row_counts: list
+
+    @property
+    def n_motion(self) -> int:
+        return 0 if self.fs_m is None else len(self.fs_m)
+
+
+def task_terms(robot, contacts, tasks) -> TaskTerms:
+    """Evaluate and stack every task's terms (after ``robot.update``; ``contacts`` in the
+    controller's order, for the force tasks' G).
+
+    The motion tasks' f* of (21), ẍ_ref + K_d(ẋ_ref − J q̇) + K_p e, is evaluated once for all
+    their rows (one product J q̇) from each task's ``pd_terms`` (J, J̇q̇, e); a task whose
+    ``pd_terms`` is None (its own law) gives its ``compute`` f*, entering the same expression
+    with zero gains."""
     force, mtasks, ftasks = [], [], []
     Js, drifts = [], []
     kps, kds, errs, vrefs, arefs = [], [], [], [], []  # the PD law's terms, per task (see below)
     for task in tasks:
         if task.is_force_task:
-            force.append(task.rows(robot, cd.contacts))
+            force.append(task.rows(robot, contacts))
             ftasks.append(task)
             continue
         mtasks.append(task)
@@ -112,11 +131,7 @@ def build_problem(robot, contacts, tasks) -> TorqueProblem:
             kps.append(task.kp), kds.append(task.kd), errs.append(e), vrefs.append(task.vel_ref), arefs.append(task.acc_ref)
         Js.append(J)
         drifts.append(drift)
-    n_m = sum(len(a) for a in arefs)
-    n_f = sum(len(f[1]) for f in force)
-    Y_all = np.empty((n_m + n_f, MS.shape[1]))
-    r_all = np.empty(n_m + n_f)
-    fs_m = None
+    J_m = d_m = fs_m = G_f = t_f = None
     if mtasks:
         if len(mtasks) == 1:
             J_m, d_m = Js[0], drifts[0]
@@ -133,35 +148,60 @@ def build_problem(robot, contacts, tasks) -> TorqueProblem:
         fs_m += xd
         e = kp * e
         fs_m += e
-        np.matmul(J_m, MS, out=Y_all[:n_m])
-        d_m = d_m + J_m @ cd.qdd0
-        np.subtract(fs_m, d_m, out=r_all[:n_m])
-        prob.Y_motion, prob.r_motion = Y_all[:n_m], r_all[:n_m]
     if force:
         if len(force) == 1:
             G_f, t_f = force[0]
         else:
             G_f = np.concatenate([f[0] for f in force])
             t_f = np.concatenate([f[1] for f in force])
-        np.matmul(G_f, F_tau, out=Y_all[n_m:])
-        np.subtract(t_f, G_f @ f0, out=r_all[n_m:])
+    counts = [len(a) for a in arefs] + [len(f[1]) for f in force]
+    offsets, i = [], 0
+    for m in counts:
+        offsets.append(i)
+        i += m
+    return TaskTerms(mtasks, ftasks, Js, drifts, force, J_m, d_m, fs_m, G_f, t_f, mtasks + ftasks, offsets, counts)
+
+
+def build_problem(robot, contacts, tasks) -> TorqueProblem:
+    """Assemble the torque-space maps at the robot's current state (after ``update``).
+
+    Every task's rows are views of two stacked arrays, each built by one product: the motion
+    tasks' (J stacked, Y = J M Sᵀ, r = f* − (J̇q̇ + J q̈₀); a joint-space task's J is rows of the
+    identity, so its Y rows are M Sᵀ's exactly) and, below them, the force tasks' (G stacked,
+    Y = G F_τ, r = t − G f₀). ``prob.Y_all``/``r_all`` hold both, motion rows first, with each
+    task's first row in ``prob.row_offsets`` (in ``prob.row_order``: motion tasks, then force
+    tasks, each in the given order). The tasks' terms come from :func:`task_terms`."""
+    cd = contact_dynamics(robot, contacts)
+    act = getattr(robot, "actuated_index", robot.actuated_dofs)  # a slice when contiguous: views
+    MS = cd.M[:, act]
+    W = MS[act]
+    F_tau = cd.Jcbar_T[:, act]
+    f0 = -cd.f_bias
+    prob = TorqueProblem(cd, MS, W, F_tau, f0, cd.Mnle[act])
+    tt = task_terms(robot, cd.contacts, tasks)
+    n_m = tt.n_motion
+    n = n_m + (0 if tt.t_f is None else len(tt.t_f))
+    Y_all = np.empty((n, MS.shape[1]))
+    r_all = np.empty(n)
+    if tt.J_m is not None:
+        np.matmul(tt.J_m, MS, out=Y_all[:n_m])
+        d_m = tt.d_m + tt.J_m @ cd.qdd0
+        np.subtract(tt.fs_m, d_m, out=r_all[:n_m])
+        prob.Y_motion, prob.r_motion = Y_all[:n_m], r_all[:n_m]
+    if tt.G_f is not None:
+        np.matmul(tt.G_f, F_tau, out=Y_all[n_m:])
+        np.subtract(tt.t_f, tt.G_f @ f0, out=r_all[n_m:])
     prob.Y_all, prob.r_all = Y_all, r_all
-    offsets = []
     rows_m, rows_f = [], []
-    i = 0
-    for task, J, drift, a in zip(mtasks, Js, drifts, arefs):
-        m = len(a)
-        offsets.append(i)
+    fs_m = tt.fs_m
+    for task, J, drift, i, m in zip(tt.mtasks, tt.Js, tt.drifts, tt.row_offsets, tt.row_counts):
         rows_m.append(TaskRows(task, Y_all[i : i + m], r_all[i : i + m], J, drift, fs_m[i : i + m]))
-        i += m
-    for task, (G, target) in zip(ftasks, force):
-        m = len(target)
-        offsets.append(i)
+    nmt = len(tt.mtasks)
+    for task, (G, target), i, m in zip(tt.ftasks, tt.forces, tt.row_offsets[nmt:], tt.row_counts[nmt:]):
         rows_f.append(TaskRows(task, Y_all[i : i + m], r_all[i : i + m], G=G, target=target))
-        i += m
-    prob.row_offsets = offsets
+    prob.row_offsets = tt.row_offsets
     prob.row_order = rows_m + rows_f
-    if ftasks:
+    if tt.ftasks:
         it_m, it_f = iter(rows_m), iter(rows_f)
         prob.tasks = [next(it_f) if t.is_force_task else next(it_m) for t in tasks]
     else:

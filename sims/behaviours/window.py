@@ -426,6 +426,7 @@ class Window(Walk):
     """Clean a window with one hand while standing, then while walking along it (§V-E)."""
 
     name = "window"
+    replay_timing = False  # reads the plant's link table and PyBullet client directly: no replay
     help = "wipe a window with a hand (normal force + in-plane path) standing, then walking along it (§V-E)"
     default_duration = None
 
