@@ -1,15 +1,20 @@
 """A run's control steps replayed without the plant: the controller's cost back to back.
 
-In the control loop every step follows a PyBullet step, and that step evicts the
-controller's data from the CPU caches: Pinocchio's calls take 2.5–3× longer in the loop
-than back to back, and sweeping a 4 MB array between two steps costs the controller as much
-as the PyBullet step does. The benchmark (``python -m wbc.bench``), like the peers' figures
-the QP issue's bound comes from, runs steps back to back. To compare like with like the
-runner records what the behaviour asks the plant (:class:`RecordingPlant`), and afterwards
-a fresh behaviour, built the same way, receives the run's own (t, q, v) and the recorded
-answers in order (:class:`ReplayPlant`); its controller's ``compute`` is timed exactly as
-in the loop, with nothing in between. The behaviour's decisions (contact switches, task
-changes) are the run's, so the controller solves the run's own problems.
+In the control loop every step follows a PyBullet step (and the behaviour's and the
+logger's work), which evicts the controller's data from the CPU caches. The benchmark
+(``python -m wbc.bench``), like the peers' figures the QP issue's bound comes from, runs
+steps back to back. To compare like with like the runner records what the behaviour asks
+the plant (:class:`RecordingPlant`), and afterwards a fresh behaviour, built the same way,
+receives the run's own (t, q, v) and the recorded answers in order (:class:`ReplayPlant`);
+its controller's ``compute`` is timed exactly as in the loop, with nothing in between. The
+behaviour's decisions (contact switches, task changes) are the run's, so the controller
+solves the run's own problems: ``replay_max_torque_difference_nm`` in ``metrics.json`` is
+the largest difference from the run's torques (round-off: ~1e-9 to 1e-6 N·m).
+
+Only behaviours that use the plant through method calls in ``setup_scene`` and ``update``
+can be replayed (``Behaviour.replay_timing``); attributes are read through at recording
+time and not recorded, and a replay that asks for something the run did not record stops
+with an error naming it.
 """
 
 from __future__ import annotations
