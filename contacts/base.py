@@ -32,6 +32,9 @@ import math
 
 import numpy as np
 
+from wbc.exceptions import ContactConditionError, DimensionError
+from wbc.formulation import stack_inequalities  # noqa: F401  (re-exported: generic over contacts)
+
 _PLANE_ROWS = (0, 1, 2, 3, 4, 5)
 _LINE_ROWS = (0, 1, 2, 3, 5)
 _POINT_ROWS = (0, 1, 2)
@@ -170,6 +173,17 @@ class Contact:
             rhs += [0.0, 0.0]
         return np.array(rows), np.array(rhs)
 
+    def margin_constants(self):
+        """(half length, half width, torsion coefficient) with which
+        :func:`wbc.result.contact_margins` computes :meth:`margins` on plain floats, or None
+        when this contact's margins are not the generic unilateral ones (a subclass with its
+        own ``margins`` or ``normal_bounds``, or a bilateral contact)."""
+        cls = type(self)
+        if not self.unilateral or cls.margins is not Contact.margins or cls.normal_bounds is not Contact.normal_bounds:
+            return None
+        hx, hy = self._half_sizes()
+        return hx, hy, self._torsion()
+
     def margins(self, f) -> dict[str, float]:
         """Exact contact conditions of Fig. 2: how far ``f`` is inside each (≥ 0 = held).
 
@@ -266,22 +280,6 @@ class PointContact(Contact):
     kind = "point"
 
 
-def stack_inequalities(contacts) -> tuple[np.ndarray, np.ndarray]:
-    """Block-diagonal ``C f ≤ d`` for stacked contact forces, in the order of ``contacts``."""
-    blocks = [c.inequalities() for c in contacts]
-    nrows = sum(b[0].shape[0] for b in blocks)
-    ncols = sum(c.dim for c in contacts)
-    C = np.zeros((nrows, ncols))
-    d = np.zeros(nrows)
-    r = col = 0
-    for (Ci, di), c in zip(blocks, contacts):
-        C[r : r + Ci.shape[0], col : col + c.dim] = Ci
-        d[r : r + Ci.shape[0]] = di
-        r += Ci.shape[0]
-        col += c.dim
-    return C, d
-
-
 def split_forces(contacts, f) -> dict[str, np.ndarray]:
     """Stacked f_c → {contact name: its block}."""
     out, i = {}, 0
@@ -291,6 +289,3 @@ def split_forces(contacts, f) -> dict[str, np.ndarray]:
     return out
 
 
-# Imported last: ``wbc`` (its __init__ → formulation) imports this module's stack_inequalities,
-# so importing ``contacts`` before ``wbc`` must find it already defined (no circular-import error).
-from wbc.exceptions import ContactConditionError, DimensionError  # noqa: E402

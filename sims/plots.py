@@ -80,7 +80,45 @@ def plot_standard(beh, log, out, pushes=None) -> list[Path]:
     ax.legend(fontsize=7)
     ax.grid(alpha=0.3)
     files.append(_save(fig, out / "feet.png"))
+    files.append(plot_controller_time(beh, log, out))
     return files
+
+
+def plot_controller_time(beh, log, out) -> Path:
+    """``timing.png``: the controller's step time in the loop (and, when the run was replayed,
+    back to back without the plant, :mod:`sims.replay`), over time and as a distribution,
+    against the QP issue's bound (median and p95). The replay runs after the loop: on a shared
+    machine the two can meet different phases of its speed."""
+    from wbc.bench import CONTROL_STEP_BOUND_US
+
+    t = log["t"]
+    series = [("in the loop", log["ctrl_us"])]
+    if "ctrl_replay_us" in log:
+        series.append(("replayed without the plant", log["ctrl_replay_us"]))
+    fig, (ax0, ax1) = plt.subplots(1, 2, figsize=(11, 4), gridspec_kw={"width_ratios": [2, 1]})
+    win = max(1, min(len(t), 100))
+    kernel = np.ones(win) / win
+    top = max(float(np.percentile(x, 99.5)) for _, x in series)
+    for label, x in series:
+        smooth = np.convolve(x, kernel, mode="valid")  # trailing 0.1 s mean at 1 kHz
+        (line,) = ax0.plot(t[win - 1:], smooth, lw=1, label=f"{label} (0.1 s mean)")
+        ax1.hist(np.clip(x, 0, top), bins=60, range=(0, top), histtype="step", color=line.get_color(),
+                 label=f"{label}: {np.median(x):.0f} / {np.percentile(x, 95):.0f} µs")
+    for ax in (ax0,):
+        ax.axhline(CONTROL_STEP_BOUND_US["median"], color="k", ls="--", lw=1, label="bound: median")
+        ax.axhline(CONTROL_STEP_BOUND_US["p95"], color="k", ls=":", lw=1, label="bound: p95")
+    ax1.axvline(CONTROL_STEP_BOUND_US["median"], color="k", ls="--", lw=1)
+    ax1.axvline(CONTROL_STEP_BOUND_US["p95"], color="k", ls=":", lw=1)
+    ax0.set_xlabel("t [s]")
+    ax0.set_ylabel("controller step [µs]")
+    ax0.set_title(f"{beh.robot.name} {beh.name}: controller time per control step")
+    ax0.legend(fontsize=7)
+    ax0.grid(alpha=0.3)
+    ax1.set_xlabel("controller step [µs] (median / p95)")
+    ax1.set_ylabel("steps")
+    ax1.legend(fontsize=7)
+    ax1.grid(alpha=0.3)
+    return _save(fig, Path(out) / "timing.png")
 
 
 def plot_walk(beh, log, out) -> Path:

@@ -59,7 +59,7 @@ def test_cli_writes_log_metrics_plots_and_video(tmp_path):
     log = np.load(out / "log.npz")
     assert log["q"].shape == (300, 39) and log["tau"].shape == (300, 32)
     assert log["qp_direct"].dtype == bool and metrics["qp_direct_fraction"] == float(np.mean(log["qp_direct"]))
-    for name in ("com.png", "contacts.png", "feet.png"):
+    for name in ("com.png", "contacts.png", "feet.png", "timing.png"):
         assert (out / name).stat().st_size > 10_000
     assert (out / "video.mp4").stat().st_size > 1_000
 

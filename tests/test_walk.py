@@ -39,7 +39,7 @@ def test_talos_walks_four_steps_forward(four_steps):
     assert 0.5 < m["qp_direct_fraction"] < 1.0
 
 
-def test_controller_time_is_reported_in_the_loop_and_replayed(four_steps):
+def test_controller_time_is_reported_in_the_loop_and_replayed(four_steps, tmp_path):
     """The replay (sims.replay) gives a fresh behaviour the run's states and plant answers:
     it must solve the run's own problems (the same torques, to round-off: a fresh ProxSuite
     object may differ in the last bits), so its times are the controller's own cost during
@@ -50,6 +50,10 @@ def test_controller_time_is_reported_in_the_loop_and_replayed(four_steps):
         assert 0 < m[key]["median"] <= m[key]["p95"] < 1e5
     assert log["ctrl_replay_us"].shape == log["ctrl_us"].shape
     assert isinstance(m["controller_time_replayed_within_bound"], bool)
+    from sims.plots import plot_controller_time
+
+    png = plot_controller_time(beh, log, tmp_path)
+    assert png.name == "timing.png" and png.stat().st_size > 10_000
 
 
 def test_replay_plant_names_a_call_the_run_did_not_make():

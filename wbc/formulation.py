@@ -21,8 +21,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from contacts.base import stack_inequalities
-
 from .dynamics import ContactDynamics, contact_dynamics
 
 
@@ -248,13 +246,27 @@ def _contact_block(c):
 
 def _margin_constants(c):
     """(half length, half width, torsion coefficient) for :func:`wbc.result.contact_margins`,
-    or None when the contact's margins are not the generic unilateral ones."""
-    from contacts.base import Contact
+    or None when the contact's margins are not the generic unilateral ones (the contact's own
+    ``margin_constants``, when it has one)."""
+    get = getattr(c, "margin_constants", None)
+    return get() if get is not None else None
 
-    if not c.unilateral or type(c).margins is not Contact.margins or type(c).normal_bounds is not Contact.normal_bounds:
-        return None
-    hx, hy = c._half_sizes()
-    return hx, hy, c._torsion()
+
+def stack_inequalities(contacts) -> tuple[np.ndarray, np.ndarray]:
+    """Block-diagonal ``C f ≤ d`` for stacked contact forces, in the order of ``contacts``
+    (each contact's ``inequalities()`` on its own block of f_c)."""
+    blocks = [c.inequalities() for c in contacts]
+    nrows = sum(b[0].shape[0] for b in blocks)
+    ncols = sum(c.dim for c in contacts)
+    C = np.zeros((nrows, ncols))
+    d = np.zeros(nrows)
+    r = col = 0
+    for (Ci, di), c in zip(blocks, contacts):
+        C[r : r + Ci.shape[0], col : col + c.dim] = Ci
+        d[r : r + Ci.shape[0]] = di
+        r += Ci.shape[0]
+        col += c.dim
+    return C, d
 
 
 def contact_inequalities(contacts, margin_constants: list | None = None) -> tuple[np.ndarray, np.ndarray]:

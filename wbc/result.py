@@ -71,7 +71,7 @@ def contact_margins(c, f: np.ndarray, consts) -> dict:
     """``c.margins(f)`` (Contact.margins, exact conditions of Fig. 2) without its per-call
     conversion and shape check, on Python floats: the same formulas in the same order.
     ``consts``: (half length, half width, torsion coefficient) of the contact
-    (:func:`wbc.formulation._margin_constants`)."""
+    (``Contact.margin_constants``)."""
     hx, hy, mt = consts
     names = c.component_names
     if names == _PLANE_COMPONENTS:
