@@ -147,10 +147,10 @@ class Runner:
             d["ctrl_replay_us"], self.replay_max_dtau = replay_controller_times(
                 cfg.replay_factory(), d["t"], d["q"], d["v"], beh_plant.answers, tau=d["tau"], quiet=cfg.quiet)
         metrics = beh.metrics(log, fell=fell_at is not None, fell_at=fell_at, wall_time=wall)
-        n_done = max(1, len(log.rows["t"]))
-        # mean wall time per control step of each part of the loop (what the real-time factor is made of)
         if "ctrl_replay_us" in log:
             metrics["replay_max_torque_difference_nm"] = self.replay_max_dtau
+        n_done = max(1, len(log.rows["t"]))
+        # mean wall time per control step of each part of the loop (what the real-time factor is made of)
         metrics["loop_time_us"] = {k: float(x / n_done * 1e6) for k, x in
                                    zip(("state", "behaviour", "controller", "logging", "plant_step"), loop)}
         if recorder is not None:

@@ -7,8 +7,9 @@ A motion task is a coordinate x with ẋ = J q̇ (13) and a desired acceleration
 so that, with ẍ = J q̈ + J̇q̇, achieving the task means  J q̈ = f* − J̇q̇.  Subclasses implement
 ``error``/``velocity``/``jacobian``/``drift`` for their coordinate; the base class turns them
 into (J, J̇q̇, f*) once (``compute``), or gives the formulation (J, J̇q̇, e) (``pd_terms``) so
-that it evaluates the PD law for every task's rows at once. Tasks stack by concatenation (§III-A); each carries a ``priority``
-(0 first) and a ``weight`` used by the QP, and ``hard=True`` makes it an equality there.
+that it evaluates the PD law for every task's rows at once. Tasks stack by concatenation
+(§III-A); each carries a ``priority`` (0 first) and a ``weight`` used by the QP, and
+``hard=True`` makes it an equality there.
 
 A force task (:class:`ForceTask`) asks instead for values of contact-force components:
 G f_c = target.
@@ -140,8 +141,8 @@ def register_pd_compute(cls, *keep: str) -> None:
 
 def pd_stackable(cls) -> bool:
     """Whether the tasks of class ``cls`` may have their f* evaluated by the stacked PD law
-    (checked once per class): its ``compute`` is a registered one, its ``pd_terms`` comes from
-    the same class and none of the methods that law relies on is overridden below it."""
+    (checked once per class): its ``compute`` is a registered one, and neither ``pd_terms`` nor
+    any method that law relies on is overridden below the class that registered it."""
     ok = _PD_STACKABLE.get(cls)
     if ok is None:
         entry = _PD_COMPUTES.get(cls.compute)
