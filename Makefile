@@ -18,7 +18,6 @@ bench: install
 # The README's results table: every demo run of the table into runs/final/, then the table.
 FINAL = runs/final
 results: install
-	$(PYTHON) -m wbc.bench --cases double_support --backends proxsuite --no-hard --no-backend --json $(FINAL)/bench_a.json
 	$(PYTHON) -m sims stand --robot talos --duration 7 --push torso_2_link:150,0,0:0.1:1.0 --push torso_2_link:0,150,0:0.1:4.0 --out $(FINAL)/stand --quiet
 	$(PYTHON) -m sims stand --robot g1 --duration 3 --out $(FINAL)/stand_g1 --quiet
 	$(PYTHON) -m sims walk --robot talos --steps 10 --step-length 0.2 --out $(FINAL)/walk --quiet
@@ -27,4 +26,4 @@ results: install
 	$(PYTHON) -m sims walk --robot g1 --steps 10 --out $(FINAL)/walk_g1 --quiet
 	$(PYTHON) -m sims jump --robot talos --height 0.05 --out $(FINAL)/jump --quiet
 	$(PYTHON) -m sims window --robot talos --force 20 --out $(FINAL)/window --quiet
-	$(PYTHON) -m sims.report --bench $(FINAL)/bench_a.json $(FINAL)/stand $(FINAL)/stand_g1 $(FINAL)/walk $(FINAL)/walk_push $(FINAL)/walk_turn $(FINAL)/walk_g1 $(FINAL)/jump $(FINAL)/window
+	$(PYTHON) -m sims.report $(FINAL)/stand $(FINAL)/stand_g1 $(FINAL)/walk $(FINAL)/walk_push $(FINAL)/walk_turn $(FINAL)/walk_g1 $(FINAL)/jump $(FINAL)/window

@@ -33,6 +33,8 @@ def _common(p: argparse.ArgumentParser, duration: float) -> None:
     p.add_argument("--solver", default="proxsuite", help="QP back-end: proxsuite (default), osqp, daqp, ...")
     p.add_argument("--rate", type=float, default=1000.0, help="control rate [Hz]; the plant steps at 1 kHz")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
+    p.add_argument("--no-baseline", action="store_true",
+                   help="skip timing the benchmark's case (a) before and after the run (benchmark_case_a_us)")
     p.add_argument("--replay-timing", action=argparse.BooleanOptionalAction, default=None,
                    help="after the run, replay its control steps without the plant and report the controller's "
                         "time back to back (controller_time_replayed_us; default: on for walk)")
@@ -71,7 +73,8 @@ def run_once(args, pushes=None, out=None, quiet=None) -> dict:
     cfg = RunConfig(duration=duration, pushes=specs, seed=args.seed, video=args.video, gui=args.gui,
                     realtime=args.realtime, out=args.out if out is None else out,
                     quiet=args.quiet if quiet is None else quiet,
-                    control_period=max(1, int(round(1000.0 / args.rate))))
+                    control_period=max(1, int(round(1000.0 / args.rate))),
+                    baseline=not args.no_baseline)
     replay = args.replay_timing if args.replay_timing is not None else type(beh).replay_timing
     if replay:
         def fresh():

@@ -37,12 +37,18 @@ def _baseline(bench_file) -> float | None:
         return None
 
 
+def _ratio(m, key) -> str:
+    return f"{m[key]:.2f}" if key in m else ""
+
+
 def table(dirs, bench_file=None) -> str:
     """The markdown table; with ``bench_file`` (a ``python -m wbc.bench --json`` file of the same
     session) a last column gives each run's in-loop controller median over the benchmark's
     case (a) median (ProxSuite QP): the machine's speed drifts, the ratio much less."""
     base = _baseline(bench_file) if bench_file else None
     cols = list(COLUMNS)
+    cols.append(("ctrl ÷ case (a), same run", lambda d, m: _ratio(m, "controller_time_ratio_to_case_a")))
+    cols.append(("replayed ÷ case (a)", lambda d, m: _ratio(m, "controller_time_replayed_ratio_to_case_a")))
     if base:
         cols.append(("ctrl ÷ bench (a)", lambda d, m: f"{m['controller_time_us']['median'] / base:.2f}"))
     rows = []

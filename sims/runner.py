@@ -65,6 +65,10 @@ class RunConfig:
     #: steps are replayed back to back without the plant (:mod:`sims.replay`), for the
     #: controller's cost in the benchmark's conditions (metrics ``controller_time_replayed_us``)
     replay_factory: object = None
+    #: time the benchmark's case (a) just before and just after the loop
+    #: (:class:`wbc.bench.CaseABaseline`; metrics ``benchmark_case_a_us`` and the controller
+    #: times' ratios to it)
+    baseline: bool = False
 
 
 class Runner:
@@ -85,6 +89,12 @@ class Runner:
         beh.setup_scene(beh_plant)
         for p in cfg.pushes:
             plant.add_push(p.link, p.force, p.duration, p.start)
+        baseline = before = None
+        if cfg.baseline:
+            from wbc.bench import CaseABaseline
+
+            baseline = CaseABaseline()
+            before = baseline.measure()
         n_steps = int(round(cfg.duration / cfg.dt))
         log = RunLog(beh, n_steps // cfg.control_period + 1)
         recorder = None
@@ -140,6 +150,7 @@ class Runner:
                 next_report += 0.1
         wall = time.perf_counter() - wall0
         gc.unfreeze()
+        after = baseline.measure() if baseline is not None else None
         log.finish()
         self.log = log
         if cfg.replay_factory is not None and len(log.data["t"]):
@@ -149,6 +160,8 @@ class Runner:
         metrics = beh.metrics(log, fell=fell_at is not None, fell_at=fell_at, wall_time=wall)
         if "ctrl_replay_us" in log:
             metrics["replay_max_torque_difference_nm"] = self.replay_max_dtau
+        if before is not None:
+            metrics.update(_baseline_metrics(before, after, metrics))
         n_done = max(1, len(log.rows["t"]))
         # mean wall time per control step of each part of the loop (what the real-time factor is made of)
         metrics["loop_time_us"] = {k: float(x / n_done * 1e6) for k, x in
@@ -170,6 +183,17 @@ class Runner:
             self.behaviour.plots(log, out)
         except Exception as exc:  # a plot must never lose a run's data
             print(f"warning: plotting failed: {exc}", file=sys.stderr)
+
+
+def _baseline_metrics(before: dict, after: dict, metrics: dict) -> dict:
+    """``benchmark_case_a_us`` (before, after, their mean median) and each controller time's
+    median over that mean: the machine's drift divided out."""
+    base = 0.5 * (before["median_us"] + after["median_us"])
+    out = {"benchmark_case_a_us": {"before": before, "after": after, "median": base},
+           "controller_time_ratio_to_case_a": metrics["controller_time_us"]["median"] / base}
+    if "controller_time_replayed_us" in metrics:
+        out["controller_time_replayed_ratio_to_case_a"] = metrics["controller_time_replayed_us"]["median"] / base
+    return out
 
 
 def _json_default(o):

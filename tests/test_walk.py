@@ -14,7 +14,8 @@ def walk(steps=4, pushes=(), replay=False, **kwargs):
     beh = Walk(wbc.load_robot("talos"), steps=steps, **kwargs)
     beh.pushes = list(pushes)
     factory = (lambda: Walk(wbc.load_robot("talos"), steps=steps, **kwargs)) if replay else None
-    runner = Runner(beh, RunConfig(duration=beh.duration, pushes=list(pushes), quiet=True, replay_factory=factory))
+    runner = Runner(beh, RunConfig(duration=beh.duration, pushes=list(pushes), quiet=True, replay_factory=factory,
+                                   baseline=replay))
     metrics = runner.run()
     return beh, metrics, runner.log
 
@@ -50,6 +51,12 @@ def test_controller_time_is_reported_in_the_loop_and_replayed(four_steps, tmp_pa
         assert 0 < m[key]["median"] <= m[key]["p95"] < 1e5
     assert log["ctrl_replay_us"].shape == log["ctrl_us"].shape
     assert isinstance(m["controller_time_replayed_within_bound"], bool)
+    # the benchmark's case (a) timed just before and after the loop, and the ratios to it
+    base = m["benchmark_case_a_us"]
+    assert 0 < base["before"]["median_us"] and 0 < base["after"]["median_us"]
+    assert np.isclose(base["median"], 0.5 * (base["before"]["median_us"] + base["after"]["median_us"]))
+    assert np.isclose(m["controller_time_ratio_to_case_a"], m["controller_time_us"]["median"] / base["median"])
+    assert np.isclose(m["controller_time_replayed_ratio_to_case_a"], m["controller_time_replayed_us"]["median"] / base["median"])
     from sims.plots import plot_controller_time
 
     png = plot_controller_time(beh, log, tmp_path)

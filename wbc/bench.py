@@ -161,6 +161,25 @@ def trajectory(robot, q0, steps: int, dt: float = 1e-3, amplitude: float = 0.02,
         yield q, v
 
 
+class CaseABaseline:
+    """The benchmark's case (a) with the ProxSuite QP (the case of the QP issue's bound), ready
+    to be timed again at any moment of a process: :meth:`measure` runs ``steps`` timed steps
+    (after ``warmup``) and returns their median and p95 µs. The simulations time it just
+    before and just after their control loop, so that their controller times can be read
+    against a baseline of the same minute (this machine's speed drifts by up to ±40 %)."""
+
+    def __init__(self, steps: int = 500, warmup: int = 100):
+        import wbc
+
+        self.robot = wbc.load_robot("talos")
+        self.steps, self.warmup = int(steps), int(warmup)
+        self.ctrl, self.q0 = build_case(self.robot, "double_support", "qp", "proxsuite")
+
+    def measure(self) -> dict:
+        r = run_controller(self.robot, self.ctrl, self.q0, self.steps, self.warmup)
+        return {"median_us": r["median_us"], "p95_us": r["p95_us"]}
+
+
 def run_controller(robot, ctrl, q0, steps: int, warmup: int) -> dict:
     wall = []
     parts: dict[str, list] = {}
