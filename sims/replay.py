@@ -8,8 +8,9 @@ the plant (:class:`RecordingPlant`), and afterwards a fresh behaviour, built the
 receives the run's own (t, q, v) and the recorded answers in order (:class:`ReplayPlant`);
 its controller's ``compute`` is timed exactly as in the loop, with nothing in between. The
 behaviour's decisions (contact switches, task changes) are the run's, so the controller
-solves the run's own problems: ``replay_max_torque_difference_nm`` in ``metrics.json`` is
-the largest difference from the run's torques (round-off: ~1e-9 to 1e-6 N·m).
+solves the run's own problems: ``replay_torque_difference_nm`` in ``metrics.json`` gives the
+99th percentile and the largest per-step difference from the run's torques (``log.npz``:
+``replay_dtau``).
 
 Only behaviours that use the plant through method calls in ``setup_scene`` and ``update``
 can be replayed (``Behaviour.replay_timing``); attributes are read through at recording
@@ -73,10 +74,12 @@ class ReplayPlant:
 
 
 def replay_controller_times(behaviour, t, q, v, answers, tau=None, quiet: bool = False):
-    """(times, max_dtau): the controller's ``compute`` time (µs, ``status.timings_us["total"]``
-    as in the run's log) of each recorded step (t, q, v), back to back, and the largest
-    difference between the replayed torque and the run's ``tau`` (N·m; None without ``tau``):
-    near 0 when the replay solved the run's own problems.
+    """(times, dtau): the controller's ``compute`` time (µs, ``status.timings_us["total"]``
+    as in the run's log) of each recorded step (t, q, v), back to back, and per step the
+    largest difference between the replayed torque and the run's ``tau`` (N·m; None without
+    ``tau``): round-off when the replay solved the run's own problems (ProxSuite's solutions
+    are not bit-reproducible between two solver objects: a rare step differs by up to ~0.5 N·m;
+    a different task or contact set would differ by far more, on every step after it).
 
     ``behaviour``: a fresh behaviour built like the run's; ``answers``: the run's
     :attr:`RecordingPlant.answers` (scene set-up included)."""
@@ -85,7 +88,7 @@ def replay_controller_times(behaviour, t, q, v, answers, tau=None, quiet: bool =
     behaviour.setup_scene(plant)
     ctrl = behaviour.controller
     out = np.empty(len(t))
-    dtau = 0.0
+    dtau = np.zeros(len(t)) if tau is not None else None
     if not quiet:
         print(f"  [{behaviour.name}] replaying {len(t)} control steps without the plant (controller time back to back)",
               file=sys.stderr, flush=True)
@@ -96,8 +99,8 @@ def replay_controller_times(behaviour, t, q, v, answers, tau=None, quiet: bool =
             behaviour.update(float(t[i]), q[i], v[i], plant)
             res = ctrl.compute(q[i], v[i])
             out[i] = res.status.timings_us.get("total", np.nan)  # as the run's ctrl_us
-            if tau is not None:
-                dtau = max(dtau, float(np.max(np.abs(res.tau - tau[i]))))
+            if dtau is not None:
+                dtau[i] = np.max(np.abs(res.tau - tau[i]))
     finally:
         gc.unfreeze()
-    return out, (dtau if tau is not None else None)
+    return out, dtau

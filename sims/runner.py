@@ -155,11 +155,12 @@ class Runner:
         self.log = log
         if cfg.replay_factory is not None and len(log.data["t"]):
             d = log.data
-            d["ctrl_replay_us"], self.replay_max_dtau = replay_controller_times(
+            d["ctrl_replay_us"], d["replay_dtau"] = replay_controller_times(
                 cfg.replay_factory(), d["t"], d["q"], d["v"], beh_plant.answers, tau=d["tau"], quiet=cfg.quiet)
         metrics = beh.metrics(log, fell=fell_at is not None, fell_at=fell_at, wall_time=wall)
         if "ctrl_replay_us" in log:
-            metrics["replay_max_torque_difference_nm"] = self.replay_max_dtau
+            dt = log["replay_dtau"]
+            metrics["replay_torque_difference_nm"] = {"p99": float(np.percentile(dt, 99)), "max": float(dt.max())}
         if before is not None:
             metrics.update(_baseline_metrics(before, after, metrics))
         n_done = max(1, len(log.rows["t"]))

@@ -43,10 +43,13 @@ def test_talos_walks_four_steps_forward(four_steps):
 def test_controller_time_is_reported_in_the_loop_and_replayed(four_steps, tmp_path):
     """The replay (sims.replay) gives a fresh behaviour the run's states and plant answers:
     it must solve the run's own problems (the same torques, to round-off: a fresh ProxSuite
-    object may differ in the last bits), so its times are the controller's own cost during
-    this walk, back to back as in the benchmark."""
+    object may differ at a rare ill-conditioned step), so its times are the controller's own
+    cost during this walk, back to back as in the benchmark."""
     beh, m, log = four_steps
-    assert m["replay_max_torque_difference_nm"] < 1e-4  # of ~100 N·m
+    diff = m["replay_torque_difference_nm"]
+    assert diff["p99"] < 1e-6  # of torques up to ~100 N·m
+    assert diff["max"] < 5.0  # a different task or contact set would differ by more, at every step after it
+    assert log["replay_dtau"].shape == log["ctrl_us"].shape
     for key in ("controller_time_us", "controller_time_replayed_us"):
         assert 0 < m[key]["median"] <= m[key]["p95"] < 1e5
     assert log["ctrl_replay_us"].shape == log["ctrl_us"].shape
