@@ -22,7 +22,7 @@ from collections import defaultdict
 
 import numpy as np
 
-from wbc.solvers import INACTIVE_SET_STATUS
+from wbc.solvers import DIRECT_STATUSES
 
 
 class RunLog:
@@ -50,7 +50,7 @@ class RunLog:
         r["qp_ok"].append(bool(st.ok))
         r["fallback"].append(bool(st.fallback))
         r["relaxed"].append(bool(st.relaxed))
-        r["qp_direct"].append(st.qp_status == INACTIVE_SET_STATUS)
+        r["qp_direct"].append(st.qp_status in DIRECT_STATUSES)
         r["ctrl_us"].append(st.timings_us.get("total", np.nan))
         r["min_margin"].append(st.min_contact_margin())
         if st.fallback:

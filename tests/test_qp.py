@@ -7,6 +7,7 @@ so that gravity passes through it (the sole stays on the ground, the right foot 
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import sys
 from pathlib import Path
@@ -610,3 +611,67 @@ def test_inactive_shortcut_hands_active_problems_to_the_backend(robot):
             assert_contacts_hold(contacts, on)
         assert np.linalg.norm(on.qdd - off.qdd) < 1e-6 * max(1.0, np.linalg.norm(off.qdd)), name
         assert np.linalg.norm(on.tau - off.tau) < 5e-5 * np.linalg.norm(off.tau), name
+
+
+def test_active_set_solution_is_the_exact_optimum_of_an_active_qp():
+    """With the active set of the optimum (DAQP's solution, exact active set), the
+    equality-constrained step returns that optimum (to round-off), for active rows C x ≤ u,
+    active lower rows l ≤ C x and active box bounds, with and without equalities; it refuses
+    (None) a set with one active row missing (the step would violate it), one with an inactive
+    row added (its multiplier has the wrong sign), and a set of another problem's shape."""
+    from wbc.solvers import ACTIVE_SET_STATUS, DAQPBackend, active_set_of, active_set_solution
+
+    rng = np.random.default_rng(5)
+    tried = 0
+    for trial in range(40):
+        H, g, A, b, C = _random_qp(rng, m_eq=trial % 3)
+        x_free = DAQPBackend(primal_tol=1e-12).solve(H, g, A, b, C, np.full(len(C), 1e20), None, None).x
+        Cx = C @ x_free
+        # cut the free optimum with a few rows and a box component, both sides
+        u = Cx + np.where(rng.random(len(C)) < 0.3, -0.05, 0.2)
+        l = Cx - np.where(rng.random(len(C)) < 0.2, -0.02, 0.3)
+        l = np.minimum(l, u - 0.01)
+        lb, ub = x_free - 0.5, x_free + 0.5
+        ub[trial % len(ub)] = x_free[trial % len(ub)] - 0.03
+        ref = DAQPBackend(primal_tol=1e-12).solve(H, g, A, b, C, u, lb, ub, l=l)
+        if not ref.ok:
+            continue
+        act = active_set_of(ref.x, C, u, lb, ub, l)
+        if act.empty:
+            continue
+        tried += 1
+        sol = active_set_solution(H, g, A, b, C, u, lb, ub, l, act)
+        assert sol is not None and sol.status == ACTIVE_SET_STATUS and sol.iterations == 0, trial
+        assert np.allclose(sol.x, ref.x, rtol=1e-7, atol=1e-7 * max(1.0, np.abs(ref.x).max())), trial
+        if act.upper:
+            missing = dataclasses.replace(act, upper=act.upper[1:])
+            assert active_set_solution(H, g, A, b, C, u, lb, ub, l, missing) is None, trial
+        inactive = [i for i in range(len(C)) if i not in act.upper and i not in act.lower and u[i] - C[i] @ ref.x > 1e-3]
+        if inactive:
+            extra = dataclasses.replace(act, upper=tuple(sorted(act.upper + (inactive[0],))))
+            assert active_set_solution(H, g, A, b, C, u, lb, ub, l, extra) is None, trial
+        other_shape = dataclasses.replace(act, n_rows=act.n_rows + 1)
+        assert active_set_solution(H, g, A, b, C, u, lb, ub, l, other_shape) is None
+    assert tried >= 20
+
+
+def test_last_active_set_answers_the_next_active_step(robot):
+    """As used: a step with an active friction bound goes to ProxSuite; the next step on the
+    same problem is answered with ProxSuite's active set (no back-end call) and agrees with
+    the shortcut disabled, keeping the pyramid."""
+    from wbc.solvers import ACTIVE_SET_STATUS
+
+    for name, q, v, contacts, tasks in _backend_cases(robot):
+        if name != "friction_active":
+            continue
+        ctrl = wbc.QPController(robot, contacts, tasks)
+        first = ctrl.compute(q, v)
+        assert first.status.qp_status == "PROXQP_SOLVED"
+        q2 = q.copy()
+        q2[7:] += 1e-5  # the next control step: a slightly different problem
+        second = ctrl.compute(q2, v)
+        off = wbc.QPController(robot, contacts, tasks, inactive_shortcut=False).compute(q2, v)
+        assert second.status.qp_status == ACTIVE_SET_STATUS and second.status.iterations == 0
+        assert_contacts_hold(contacts, second)
+        assert np.linalg.norm(second.tau - off.tau) < 5e-5 * np.linalg.norm(off.tau)
+        assert np.linalg.norm(second.qdd - off.qdd) < 1e-6 * max(1.0, np.linalg.norm(off.qdd))

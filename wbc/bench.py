@@ -47,7 +47,7 @@ import time
 
 import numpy as np
 
-from .solvers import INACTIVE_SET_STATUS
+from .solvers import DIRECT_STATUSES
 
 #: the per-step bound of the QP issue (case (a), whole control step): median and p95, µs; the
 #: simulations' metrics.json say whether their controller stayed within it
@@ -199,7 +199,7 @@ def run_controller(robot, ctrl, q0, steps: int, warmup: int) -> dict:
         ok += bool(st.ok)
         fallback += bool(st.fallback)
         relaxed += bool(st.relaxed)
-        direct += st.qp_status == INACTIVE_SET_STATUS
+        direct += st.qp_status in DIRECT_STATUSES
         iters.append(st.iterations)
         if not np.all(np.isfinite(res.tau)):
             raise RuntimeError(f"non-finite torque from {ctrl.solver_name}")

@@ -80,7 +80,7 @@ from .closed_form import DEFAULT_REGULARIZATION
 from .controller import Controller
 from .exceptions import WbcError, check_vector
 from .result import ControlResult, ControlStatus, fast_report
-from .solvers import INF, inactive_set_solution, make_backend
+from .solvers import INF, active_set_of, active_set_solution, inactive_set_solution, make_backend
 
 
 
@@ -157,6 +157,7 @@ class QPController(Controller):
         self._solver_options = dict(solver_options or {})
         make_backend(solver, **self._solver_options)  # fail now on an unknown solver or option
         self._backends: dict = {}
+        self._active: dict = {}  # per level: the active set of the last back-end solution
         self.last_tau: np.ndarray | None = None
         self.last_result: ControlResult | None = None
         self.last_failed_qp: dict | None = None
@@ -185,6 +186,7 @@ class QPController(Controller):
     def reset(self):
         """Forget warm starts and the last command (e.g. after a jump of the state)."""
         self._backends.clear()
+        self._active.clear()
         self.last_tau = None
         self.last_result = None
         self._failures = 0
@@ -222,9 +224,16 @@ class QPController(Controller):
         with ``shortcut`` (the control levels) and :attr:`inactive_shortcut`, first the exact
         optimum when no inequality is active (:func:`~wbc.solvers.inactive_set_solution`)."""
         t = time.perf_counter()
-        sol = inactive_set_solution(H, g, A, b, C, u, lb, ub, l) if shortcut and self.inactive_shortcut else None
+        direct = shortcut and self.inactive_shortcut
+        sol = inactive_set_solution(H, g, A, b, C, u, lb, ub, l) if direct else None
+        if sol is None and direct:
+            previous = self._active.get(key)
+            if previous is not None:
+                sol = active_set_solution(H, g, A, b, C, u, lb, ub, l, previous)
         if sol is None:
             sol = self._backend(key).solve(H, g, A, b, C, u, lb, ub, l=l)
+            if direct and sol.ok:  # tried first at the next step (see active_set_solution)
+                self._active[key] = active_set_of(sol.x, C, u, lb, ub, l)
         self._qp_time += time.perf_counter() - t
         if not sol.ok:
             self.last_failed_qp = {"H": H, "g": g, "A": A, "b": b, "C": C, "l": l, "u": u, "lb": lb, "ub": ub,

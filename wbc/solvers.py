@@ -102,6 +102,120 @@ def inactive_set_solution(H, g, A, b, C, u, lb, ub, l=None) -> QPSolution | None
 
 #: status of a step answered by :func:`inactive_set_solution` (no back-end call)
 INACTIVE_SET_STATUS = "SOLVED_NO_ACTIVE_INEQUALITY"
+#: status of a step answered by :func:`active_set_solution` with the last step's active set
+ACTIVE_SET_STATUS = "SOLVED_PREVIOUS_ACTIVE_SET"
+#: the statuses of steps the controller answers without calling the back-end
+DIRECT_STATUSES = (INACTIVE_SET_STATUS, ACTIVE_SET_STATUS)
+
+
+@dataclass(frozen=True)
+class ActiveSet:
+    """Which inequalities hold with equality at a solution: rows of ``C x ≤ u`` (``upper``)
+    and of ``l ≤ C x`` (``lower``), and box components at ``ub`` / ``lb``; ``n_rows`` and
+    ``n`` the problem's sizes (an active set is only tried on a problem of the same shape)."""
+
+    upper: tuple
+    lower: tuple
+    box_upper: tuple
+    box_lower: tuple
+    n_rows: int
+    n: int
+
+    @property
+    def empty(self) -> bool:
+        return not (self.upper or self.lower or self.box_upper or self.box_lower)
+
+
+def active_set_of(x, C, u, lb, ub, l=None, rtol: float = 1e-9) -> ActiveSet:
+    """The inequalities ``x`` meets with equality, to ``rtol`` relative to each bound's size
+    (a back-end's solution satisfies its active constraints to its tolerance only)."""
+    Cx = C @ x
+    tol_u = rtol * np.maximum(1.0, np.abs(u))
+    upper = np.flatnonzero(u - Cx <= tol_u)
+    lower = () if l is None else np.flatnonzero(Cx - l <= rtol * np.maximum(1.0, np.abs(l)))
+    if lb is None:
+        bu = bl = ()
+    else:
+        bu = np.flatnonzero(ub - x <= rtol * np.maximum(1.0, np.abs(ub)))
+        bl = np.flatnonzero(x - lb <= rtol * np.maximum(1.0, np.abs(lb)))
+    return ActiveSet(tuple(upper.tolist()), tuple(lower.tolist() if len(lower) else ()), tuple(bu.tolist() if len(bu) else ()),
+                     tuple(bl.tolist() if len(bl) else ()), C.shape[0], len(x))
+
+
+def active_set_solution(H, g, A, b, C, u, lb, ub, l, active: ActiveSet) -> QPSolution | None:
+    """The QP's exact optimum when ``active`` is its active set, else ``None``.
+
+    With the active inequalities as equalities E x = e (E = [A; C_upper; C_lower; box rows]),
+    the equality-constrained minimiser and its multipliers are
+
+        x = x₀ + H⁻¹Eᵀλ,   (E H⁻¹ Eᵀ) λ = e − E x₀,   x₀ = −H⁻¹g
+
+    (ν = −λ the Lagrange multipliers of E x = e). ``x`` satisfies the QP's KKT conditions, and
+    is then *the* optimum of the convex QP, when every inequality holds (checked without
+    tolerance) and every active inequality's multiplier has its sign: ν ≥ 0 on a C x ≤ u or
+    x ≤ ub row, ν ≤ 0 on an l ≤ C x or lb ≤ x row (a multiplier of the wrong sign means that
+    the constraint would pull, not push: it should leave the set). This is one step of a
+    primal active-set method from the last control step's active set, which changes rarely
+    between two steps 1 ms apart: it answers most of the steps with active contact bounds
+    (a CoP or friction bound during a contact ramp) with two Cholesky factors instead of the
+    back-end's iterations. ``None`` when the shape differs, E has dependent rows, or a check
+    fails (the back-end then solves)."""
+    n = H.shape[0]
+    if active.empty or active.n != n or active.n_rows != C.shape[0] or (active.lower and l is None) \
+            or ((active.box_upper or active.box_lower) and lb is None):
+        return None
+    up, lo, bu, bl = (list(active.upper), list(active.lower), list(active.box_upper), list(active.box_lower))
+    blocks, rhs = [A, C[up], C[lo]], [b, u[up], l[lo] if lo else np.zeros(0)]
+    if bu or bl:
+        eye = np.eye(n)
+        blocks += [eye[bu], eye[bl]]
+        rhs += [ub[bu], lb[bl]]
+    E = np.concatenate(blocks)
+    e = np.concatenate(rhs)
+    U, info = _dpotrf(H.T, lower=0, clean=1, overwrite_a=0)
+    if info != 0:
+        return None
+    Ui, info = _dtrtri(U, lower=0)
+    if info != 0:
+        return None
+    x = Ui @ (g @ Ui)
+    np.negative(x, out=x)
+    B = E @ Ui  # H⁻¹ = Ui Uiᵀ, S = B Bᵀ
+    S = B @ B.T
+    V, info = _dpotrf(S, lower=0, clean=1, overwrite_a=1)
+    if info != 0:
+        return None
+    piv = V.diagonal()
+    if piv.min() <= 1e-12 * piv.max():  # dependent active rows: the back-end decides
+        return None
+    lam = _dpotrs(V, e - E @ x, lower=0)[0]
+    x += Ui @ (lam @ B)
+    # multiplier signs (ν = −λ): ν ≥ 0 on upper rows and x ≤ ub, ν ≤ 0 on lower rows and lb ≤ x
+    m_a = A.shape[0]
+    i0, i1, i2, i3 = m_a, m_a + len(up), m_a + len(up) + len(lo), m_a + len(up) + len(lo) + len(bu)
+    if (lam[i0:i1] > 0).any() or (lam[i1:i2] < 0).any() or (lam[i2:i3] > 0).any() or (lam[i3:] < 0).any():
+        return None
+    if C.shape[0]:
+        Cx = C @ x
+        inactive = np.ones(C.shape[0], dtype=bool)
+        inactive[up] = False
+        if not (Cx[inactive] <= u[inactive]).all():
+            return None
+        if l is not None:
+            inactive_l = np.ones(C.shape[0], dtype=bool)
+            inactive_l[lo] = False
+            if not (Cx[inactive_l] >= l[inactive_l]).all():
+                return None
+    if lb is not None:
+        free_u = np.ones(n, dtype=bool)
+        free_u[bu] = False
+        free_l = np.ones(n, dtype=bool)
+        free_l[bl] = False
+        if not ((x[free_u] <= ub[free_u]).all() and (x[free_l] >= lb[free_l]).all()):
+            return None
+    if not math.isfinite(x @ x):
+        return None
+    return QPSolution(x, True, ACTIVE_SET_STATUS, 0)
 
 
 class ProxSuiteBackend:
