@@ -11,7 +11,7 @@ plant's raw contact points of each step and :meth:`RunLog.finish` sums them into
 (the same numbers as ``plant.contact_wrench`` at that step, computed after the run so that
 the control loop does no logging arithmetic it does not need).
 Controller: ``qp_ok``, ``fallback``, ``relaxed``, ``qp_direct`` (N,) bools (``qp_direct``: the
-QP's inactive-set optimum answered the step, no back-end call), ``ctrl_us`` (N,) step time,
+QP's inactive-set optimum or its last active set answered the step, no back-end call), ``ctrl_us`` (N,) step time,
 ``min_margin`` (N,), ``res/<task>`` (N,) task residual norms. Behaviours add their own keys
 through ``extra_log`` (e.g. ``ref/<name>``).
 """

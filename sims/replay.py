@@ -9,8 +9,11 @@ receives the run's own (t, q, v) and the recorded answers in order (:class:`Repl
 its controller's ``compute`` is timed exactly as in the loop, with nothing in between. The
 behaviour's decisions (contact switches, task changes) are the run's, so the controller
 solves the run's own problems: ``replay_torque_difference_nm`` in ``metrics.json`` gives the
-99th percentile and the largest per-step difference from the run's torques (``log.npz``:
-``replay_dtau``).
+median, 99th percentile and largest per-step difference from the run's torques (``log.npz``:
+``replay_dtau``): 0 or round-off at most steps; ProxSuite's solutions differ between two solver
+objects in the last digits, and where such a difference moves a constraint across the
+active-set detection threshold the two runs take different exact paths for a while (measured:
+up to ~1 N·m at the worst step of a 10-step walk).
 
 Only behaviours that use the plant through method calls in ``setup_scene`` and ``update``
 can be replayed (``Behaviour.replay_timing``); attributes are read through at recording
@@ -77,9 +80,9 @@ def replay_controller_times(behaviour, t, q, v, answers, tau=None, quiet: bool =
     """(times, dtau): the controller's ``compute`` time (µs, ``status.timings_us["total"]``
     as in the run's log) of each recorded step (t, q, v), back to back, and per step the
     largest difference between the replayed torque and the run's ``tau`` (N·m; None without
-    ``tau``): round-off when the replay solved the run's own problems (ProxSuite's solutions
-    are not bit-reproducible between two solver objects: a rare step differs by up to ~0.5 N·m;
-    a different task or contact set would differ by far more, on every step after it).
+    ``tau``): 0 or round-off at most steps when the replay solved the run's own problems (see
+    the module docstring; a different task or contact set would differ by far more, on every
+    step after it).
 
     ``behaviour``: a fresh behaviour built like the run's; ``answers``: the run's
     :attr:`RecordingPlant.answers` (scene set-up included)."""

@@ -160,7 +160,8 @@ class Runner:
         metrics = beh.metrics(log, fell=fell_at is not None, fell_at=fell_at, wall_time=wall)
         if "ctrl_replay_us" in log:
             dt = log["replay_dtau"]
-            metrics["replay_torque_difference_nm"] = {"p99": float(np.percentile(dt, 99)), "max": float(dt.max())}
+            metrics["replay_torque_difference_nm"] = {"median": float(np.median(dt)), "p99": float(np.percentile(dt, 99)),
+                                                      "max": float(dt.max())}
         if before is not None:
             metrics.update(_baseline_metrics(before, after, metrics))
         n_done = max(1, len(log.rows["t"]))

@@ -19,8 +19,9 @@ Controllers:
   level (one QP per step, the variant the closed-form comparison is about).
 - ``qp_<backend>_backend``: ``qp_<backend>`` with ``inactive_shortcut=False``: every step
   solved by the back-end itself (the solver comparison). The other QP variants first try the
-  exact optimum with no inequality active (:func:`~wbc.solvers.inactive_set_solution`); the
-  ``direct`` column is the fraction of steps it answered without calling the back-end.
+  exact optimum with no inequality active (:func:`~wbc.solvers.inactive_set_solution`), then
+  with the last back-end solution's active set (:func:`~wbc.solvers.active_set_solution`); the
+  ``direct`` column is the fraction of steps they answered without calling the back-end.
 
 Each controller runs ``--warmup`` steps, then ``--steps`` timed steps at 1 kHz on a slowly
 varying state (every joint follows a 0.02 rad sinusoid at 0.3–1 Hz about the case's

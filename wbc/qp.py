@@ -45,10 +45,13 @@ it, so the back-ends' absolute tolerances are relative to the problem.
 Solving. Each level first computes its minimiser under its equalities alone (KKT with every
 inequality inactive: a Cholesky factor of H, and one of A H⁻¹ Aᵀ with hard tasks or the locks
 of higher levels, :func:`~wbc.solvers.inactive_set_solution`). When that point satisfies every
-inequality it is the level's exact optimum and the back-end is not called; otherwise the
-back-end solves the level (``inactive_shortcut=False`` always calls it). In the simulations'
-``metrics.json`` (``qp_direct_fraction``): the 7 s stand with two pushes 94 % of the steps take
-the first path, the 10-step walk 83 %.
+inequality it is the level's exact optimum and the back-end is not called. Otherwise the level
+tries the active set of its last back-end solution (:func:`~wbc.solvers.active_set_solution`:
+those inequalities as equalities; accepted when every inequality holds and every multiplier
+has its sign, the exact KKT point again): between two steps 1 ms apart the active set rarely
+changes. Only when both fail does the back-end solve the level (``inactive_shortcut=False``
+always calls it). In the simulations' ``metrics.json`` (``qp_direct_fraction``, both direct
+answers): the 10-step walk 99 % of the steps (83 % with the inactive set alone).
 
 Failures (each named in ``status.message``; the command is never NaN):
 
@@ -103,10 +106,13 @@ class QPController(Controller):
     diagnose : on a failure, re-solve without each constraint set to name the cause (a few
         extra QP solves, only on failing steps).
     inactive_shortcut : before calling the back-end, try the exact optimum with every
-        inequality inactive (equalities only: two small Cholesky factors); when it satisfies
-        every inequality it *is* the QP's optimum and the back-end is not called
-        (``status.qp_status`` ``"SOLVED_NO_ACTIVE_INEQUALITY"``, 0 iterations). ``False``
-        always calls the back-end (to compare solvers).
+        inequality inactive (equalities only: two small Cholesky factors), then with the last
+        back-end solution's active set; when one satisfies the KKT conditions it *is* the QP's
+        optimum and the back-end is not called (``status.qp_status``
+        ``"SOLVED_NO_ACTIVE_INEQUALITY"`` or ``"SOLVED_PREVIOUS_ACTIVE_SET"``, 0 iterations).
+        ``False`` always calls the back-end (to compare solvers).
+    warm_active_set : with ``inactive_shortcut``, also try the last back-end solution's active
+        set (:func:`~wbc.solvers.active_set_solution`) before calling the back-end.
     regularization_scale : ``"energy"`` (default: ε relative to ηW, the closed form's objective)
         or ``"level"`` (ε relative to the level's whole Hessian: better conditioned, but it
         competes with the soft tasks; see the module docstring).
@@ -123,7 +129,7 @@ class QPController(Controller):
                  torque_limits=None, joint_limits: bool = False, velocity_limits: bool = False,
                  limit_horizon: float = 0.05, relax_weight: float = 1e4, fallback_blend_steps: int = 20,
                  solver_options: dict | None = None, diagnose: bool = True, regularization_scale: str = "energy",
-                 inactive_shortcut: bool = True):
+                 inactive_shortcut: bool = True, warm_active_set: bool = True):
         super().__init__(robot, contacts, tasks)
         if energy not in ("total", "torque"):
             raise WbcError(f"energy must be 'total' or 'torque', got {energy!r}")
@@ -134,6 +140,7 @@ class QPController(Controller):
             raise WbcError(f"regularization_scale must be 'energy' or 'level', got {regularization_scale!r}")
         self.regularization_scale = regularization_scale
         self.inactive_shortcut = bool(inactive_shortcut)
+        self.warm_active_set = bool(warm_active_set)
         self.energy = energy
         self.energy_weight = float(energy_weight)
         self.regularization = float(regularization)
@@ -226,7 +233,7 @@ class QPController(Controller):
         t = time.perf_counter()
         direct = shortcut and self.inactive_shortcut
         sol = inactive_set_solution(H, g, A, b, C, u, lb, ub, l) if direct else None
-        if sol is None and direct:
+        if sol is None and direct and self.warm_active_set:
             previous = self._active.get(key)
             if previous is not None:
                 sol = active_set_solution(H, g, A, b, C, u, lb, ub, l, previous)

@@ -699,7 +699,12 @@ class Ladder(Behaviour):
                                                          *self.force_tasks.values()],
                                        solver=solver,
                                        regularization=regularization,
-                                       solver_options={"eps_abs": 1e-7} if solver == "proxsuite" else None)
+                                       solver_options={"eps_abs": 1e-7} if solver == "proxsuite" else None,
+                                       # every active step solved by the back-end, as validated: the climb
+                                       # amplifies differences of ~1e-6 (relative) between two exact
+                                       # solutions (the last active set's agrees with DAQP to 1.3e-6;
+                                       # with it, the vertical climb falls in phase 26 of 40, measured)
+                                       warm_active_set=False)
 
         # ---- state
         self.foot_rung = {s: 0 for s in SIDES}
