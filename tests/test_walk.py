@@ -35,9 +35,10 @@ def test_talos_walks_four_steps_forward(four_steps):
     assert m["max_foot_tilt_deg"] < 2.0
     assert m["max_friction_use"] < 1.0
     assert m["qp_failures"] == 0
-    # both solve paths are exercised: most steps have no active inequality (the QP's exact
-    # inactive-set optimum answers), the others (CoP bounds around the ramps) go to ProxSuite
-    assert 0.5 < m["qp_direct_fraction"] < 1.0
+    # every solve path is exercised: most steps have no active inequality (the QP's exact
+    # inactive-set optimum answers), most of the others (CoP bounds around the ramps) are
+    # answered by the last active set, and the rest (the active set changed) go to ProxSuite
+    assert 0.9 < m["qp_direct_fraction"] < 1.0
 
 
 def test_controller_time_is_reported_in_the_loop_and_replayed(four_steps, tmp_path):
