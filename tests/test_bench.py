@@ -30,3 +30,18 @@ def test_bench_writes_the_documented_json_and_markdown(tmp_path, capsys):
     table = capsys.readouterr().out.splitlines()
     assert table[0].startswith("| case | controller | median | p95 |") and len(table) == 2 + 6
     assert table[2].startswith("| double_support | closed_form | ")
+
+
+def test_cop_case_has_active_bounds_that_the_last_active_set_answers():
+    """The extra case (d): every step has an active CoP bound (the inactive-set optimum is
+    refused), ProxSuite solves the first and the last active set answers the next ones."""
+    import wbc
+    from wbc.bench import build_case, trajectory
+    from wbc.solvers import ACTIVE_SET_STATUS
+
+    robot = wbc.load_robot("talos")
+    ctrl, q0 = build_case(robot, "double_support_cop", "qp")
+    statuses = [ctrl.compute(q, v).status.qp_status for q, v in trajectory(robot, q0, 20)]
+    assert statuses[0] == "PROXQP_SOLVED"
+    assert statuses.count(ACTIVE_SET_STATUS) >= 15
+    assert "SOLVED_NO_ACTIVE_INEQUALITY" not in statuses

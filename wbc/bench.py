@@ -7,6 +7,9 @@ Cases (Talos, n = 38, k = 32; plane contacts on the soles, μ = 0.7):
   through it); CoM + torso orientation + swing-foot pose (``right_sole_link``) + posture.
 - ``double_support_hand``: both feet; CoM + torso orientation + right-hand pose
   (``gripper_right_base_link``) + posture.
+- ``double_support_cop`` (not in the default run: ``--cases double_support_cop``): case (a)
+  with the CoM reference 5 cm ahead of the CoM, so that the soles' CoP bounds are active at
+  every step (the QP's steps with an active inequality: the last active set answers them).
 
 Controllers:
 
@@ -55,6 +58,7 @@ from .solvers import DIRECT_STATUSES
 CONTROL_STEP_BOUND_US = {"median": 200.0, "p95": 300.0}
 WEIGHTS = {"com": 1.0, "torso": 1.0, "swing": 1.0, "hand": 1.0, "posture": 1e-2}
 CASES = ("double_support", "single_support", "double_support_hand")
+EXTRA_CASES = ("double_support_cop",)
 BACKENDS = ("proxsuite", "osqp", "daqp")
 
 
@@ -124,8 +128,9 @@ def build_case(robot, case: str, controller: str, backend: str = "proxsuite", ha
     robot.update(q0, np.zeros(robot.nv))
     cf = controller == "closed_form"
     motion_hard = cf or hard
+    com_ref = robot.com + np.array([0.05, 0.0, 0.0]) if case == "double_support_cop" else robot.com.copy()
     tasks = [
-        ComTask(robot.com.copy(), kp=50.0, weight=WEIGHTS["com"], hard=motion_hard),
+        ComTask(com_ref, kp=50.0, weight=WEIGHTS["com"], hard=motion_hard),
         FrameOrientationTask("torso_2_link", robot.frame_placement("torso_2_link").rotation, name="torso", kp=20.0,
                              weight=WEIGHTS["torso"], hard=motion_hard),
     ]
@@ -287,7 +292,7 @@ def main(argv=None) -> int:
     ap.add_argument("--json", metavar="FILE", help="write the results as JSON")
     ap.add_argument("--steps", type=int, default=2000, help="timed steps per controller (default 2000)")
     ap.add_argument("--warmup", type=int, default=200, help="untimed steps first (default 200)")
-    ap.add_argument("--cases", default=",".join(CASES), help=f"comma-separated subset of {','.join(CASES)}")
+    ap.add_argument("--cases", default=",".join(CASES), help=f"comma-separated subset of {','.join(CASES + EXTRA_CASES)}")
     ap.add_argument("--backends", default=",".join(BACKENDS), help="comma-separated QP back-ends")
     ap.add_argument("--no-hard", action="store_true", help="skip the hard-task QP variants")
     ap.add_argument("--no-backend", action="store_true",
@@ -302,8 +307,8 @@ def main(argv=None) -> int:
         return 0
     cases = [c for c in args.cases.split(",") if c]
     for c in cases:
-        if c not in CASES:
-            ap.error(f"unknown case {c!r}; choose from {', '.join(CASES)}")
+        if c not in CASES + EXTRA_CASES:
+            ap.error(f"unknown case {c!r}; choose from {', '.join(CASES + EXTRA_CASES)}")
     backends = [b for b in args.backends.split(",") if b]
     result = run(args.steps, args.warmup, cases, backends, not args.no_hard, args.repeat, not args.no_backend)
     print(format_table(result))

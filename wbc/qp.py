@@ -83,7 +83,7 @@ from .closed_form import DEFAULT_REGULARIZATION
 from .controller import Controller
 from .exceptions import WbcError, check_vector
 from .result import ControlResult, ControlStatus, fast_report
-from .solvers import INF, active_set_of, active_set_solution, inactive_set_solution, make_backend
+from .solvers import ACTIVE_SET_STATUS, INF, active_set_of, active_set_solution, inactive_set_solution, make_backend
 
 
 
@@ -165,6 +165,7 @@ class QPController(Controller):
         make_backend(solver, **self._solver_options)  # fail now on an unknown solver or option
         self._backends: dict = {}
         self._active: dict = {}  # per level: the active set of the last back-end solution
+        self._last_direct: dict = {}  # per level: the status of its last direct answer (None: the back-end)
         self.last_tau: np.ndarray | None = None
         self.last_result: ControlResult | None = None
         self.last_failed_qp: dict | None = None
@@ -194,6 +195,7 @@ class QPController(Controller):
         """Forget warm starts and the last command (e.g. after a jump of the state)."""
         self._backends.clear()
         self._active.clear()
+        self._last_direct.clear()
         self.last_tau = None
         self.last_result = None
         self._failures = 0
@@ -232,11 +234,20 @@ class QPController(Controller):
         optimum when no inequality is active (:func:`~wbc.solvers.inactive_set_solution`)."""
         t = time.perf_counter()
         direct = shortcut and self.inactive_shortcut
-        sol = inactive_set_solution(H, g, A, b, C, u, lb, ub, l) if direct else None
-        if sol is None and direct and self.warm_active_set:
-            previous = self._active.get(key)
-            if previous is not None:
+        sol = None
+        if direct:
+            previous = self._active.get(key) if self.warm_active_set else None
+            # the path that answered this level last comes first (an active set tends to
+            # persist for many steps, and so does its absence)
+            if previous is not None and self._last_direct.get(key) == ACTIVE_SET_STATUS:
                 sol = active_set_solution(H, g, A, b, C, u, lb, ub, l, previous)
+                if sol is None:
+                    sol = inactive_set_solution(H, g, A, b, C, u, lb, ub, l)
+            else:
+                sol = inactive_set_solution(H, g, A, b, C, u, lb, ub, l)
+                if sol is None and previous is not None:
+                    sol = active_set_solution(H, g, A, b, C, u, lb, ub, l, previous)
+            self._last_direct[key] = sol.status if sol is not None else None
         if sol is None:
             sol = self._backend(key).solve(H, g, A, b, C, u, lb, ub, l=l)
             if direct and sol.ok:  # tried first at the next step (see active_set_solution)

@@ -164,14 +164,24 @@ def active_set_solution(H, g, A, b, C, u, lb, ub, l, active: ActiveSet) -> QPSol
     if active.empty or active.n != n or active.n_rows != C.shape[0] or (active.lower and l is None) \
             or ((active.box_upper or active.box_lower) and lb is None):
         return None
-    up, lo, bu, bl = (list(active.upper), list(active.lower), list(active.box_upper), list(active.box_lower))
-    blocks, rhs = [A, C[up], C[lo]], [b, u[up], l[lo] if lo else np.zeros(0)]
+    up, lo, bu, bl = active.upper, active.lower, active.box_upper, active.box_lower
+    blocks, rhs = [], []
+    for M, v, idx in ((A, b, None), (C, u, up), (C, l, lo)):
+        if idx is None:
+            if M.shape[0]:
+                blocks.append(M)
+                rhs.append(v)
+        elif idx:
+            blocks.append(M[list(idx)])
+            rhs.append(v[list(idx)])
     if bu or bl:
         eye = np.eye(n)
-        blocks += [eye[bu], eye[bl]]
-        rhs += [ub[bu], lb[bl]]
-    E = np.concatenate(blocks)
-    e = np.concatenate(rhs)
+        for v, idx in ((ub, bu), (lb, bl)):
+            if idx:
+                blocks.append(eye[list(idx)])
+                rhs.append(v[list(idx)])
+    E = np.concatenate(blocks) if len(blocks) > 1 else blocks[0]
+    e = np.concatenate(rhs) if len(rhs) > 1 else rhs[0]
     U, info = _dpotrf(H.T, lower=0, clean=1, overwrite_a=0)
     if info != 0:
         return None
@@ -189,29 +199,38 @@ def active_set_solution(H, g, A, b, C, u, lb, ub, l, active: ActiveSet) -> QPSol
     if piv.min() <= 1e-12 * piv.max():  # dependent active rows: the back-end decides
         return None
     lam = _dpotrs(V, e - E @ x, lower=0)[0]
-    x += Ui @ (lam @ B)
     # multiplier signs (ν = −λ): ν ≥ 0 on upper rows and x ≤ ub, ν ≤ 0 on lower rows and lb ≤ x
-    m_a = A.shape[0]
-    i0, i1, i2, i3 = m_a, m_a + len(up), m_a + len(up) + len(lo), m_a + len(up) + len(lo) + len(bu)
-    if (lam[i0:i1] > 0).any() or (lam[i1:i2] < 0).any() or (lam[i2:i3] > 0).any() or (lam[i3:] < 0).any():
-        return None
+    i = A.shape[0]
+    for idx, sign in ((up, 1.0), (lo, -1.0), (bu, 1.0), (bl, -1.0)):
+        if idx:
+            if (sign * lam[i : i + len(idx)]).max() > 0.0:
+                return None
+            i += len(idx)
+    x += Ui @ (lam @ B)
+    # every inequality (the active ones hold with equality by construction; NaN fails)
     if C.shape[0]:
         Cx = C @ x
-        inactive = np.ones(C.shape[0], dtype=bool)
-        inactive[up] = False
-        if not (Cx[inactive] <= u[inactive]).all():
+        slack = u - Cx
+        if up:
+            slack[list(up)] = 0.0
+        if not slack.min() >= 0.0:
             return None
         if l is not None:
-            inactive_l = np.ones(C.shape[0], dtype=bool)
-            inactive_l[lo] = False
-            if not (Cx[inactive_l] >= l[inactive_l]).all():
+            slack = Cx - l
+            if lo:
+                slack[list(lo)] = 0.0
+            if not slack.min() >= 0.0:
                 return None
     if lb is not None:
-        free_u = np.ones(n, dtype=bool)
-        free_u[bu] = False
-        free_l = np.ones(n, dtype=bool)
-        free_l[bl] = False
-        if not ((x[free_u] <= ub[free_u]).all() and (x[free_l] >= lb[free_l]).all()):
+        slack = ub - x
+        if bu:
+            slack[list(bu)] = 0.0
+        if not slack.min() >= 0.0:
+            return None
+        slack = x - lb
+        if bl:
+            slack[list(bl)] = 0.0
+        if not slack.min() >= 0.0:
             return None
     if not math.isfinite(x @ x):
         return None
