@@ -1,5 +1,5 @@
 """Markdown summary of demo runs, from their ``metrics.json`` (what the README's results
-table is made of): ``python -m sims.report [--bench BENCH.json] runs/walk runs/stand ...``."""
+table is made of): ``python -m sims.report runs/walk runs/stand ...``."""
 
 from __future__ import annotations
 
@@ -29,28 +29,17 @@ COLUMNS = [
 ]
 
 
-def _baseline(bench_file) -> float | None:
-    """Median µs of the benchmark's case (a) with the ProxSuite QP in ``bench_file``."""
-    try:
-        return json.loads(Path(bench_file).read_text())["cases"]["double_support"]["qp_proxsuite"]["median_us"]
-    except (OSError, KeyError, ValueError):
-        return None
-
-
 def _ratio(m, key) -> str:
     return f"{m[key]:.2f}" if key in m else ""
 
 
-def table(dirs, bench_file=None) -> str:
-    """The markdown table; with ``bench_file`` (a ``python -m wbc.bench --json`` file of the same
-    session) a last column gives each run's in-loop controller median over the benchmark's
-    case (a) median (ProxSuite QP): the machine's speed drifts, the ratio much less."""
-    base = _baseline(bench_file) if bench_file else None
+def table(dirs) -> str:
+    """The markdown table; the last two columns are each run's controller median (in the loop,
+    replayed) over the benchmark's case (a) timed around its loop (``benchmark_case_a_us``):
+    the machine's speed drifts, the ratio much less."""
     cols = list(COLUMNS)
     cols.append(("ctrl ÷ case (a), same run", lambda d, m: _ratio(m, "controller_time_ratio_to_case_a")))
     cols.append(("replayed ÷ case (a)", lambda d, m: _ratio(m, "controller_time_replayed_ratio_to_case_a")))
-    if base:
-        cols.append(("ctrl ÷ bench (a)", lambda d, m: f"{m['controller_time_us']['median'] / base:.2f}"))
     rows = []
     for d in map(Path, dirs):
         f = d / "metrics.json"
@@ -60,18 +49,8 @@ def table(dirs, bench_file=None) -> str:
         rows.append([str(fn(d, m)) for _, fn in cols])
     head = "| " + " | ".join(c for c, _ in cols) + " |"
     sep = "|" + "|".join("---" for _ in cols) + "|"
-    lines = [head, sep] + ["| " + " | ".join(r) + " |" for r in rows]
-    if base:
-        lines.append("")
-        lines.append(f"Benchmark case (a), ProxSuite QP, same session: {base:.0f} µs median ({bench_file}).")
-    return "\n".join(lines)
+    return "\n".join([head, sep] + ["| " + " | ".join(r) + " |" for r in rows])
 
 
 if __name__ == "__main__":
-    args = sys.argv[1:]
-    bench = None
-    if "--bench" in args:
-        i = args.index("--bench")
-        bench = args[i + 1]
-        del args[i : i + 2]
-    print(table(args, bench))
+    print(table(sys.argv[1:]))

@@ -48,35 +48,35 @@ class _FrameTask(MotionTask):
             self.target = robot.frame_placement(self._frame(robot)).copy()
         return self.target
 
-    def compute(self, robot):
-        """(J, J̇q̇, f*) with one Jacobian and one acceleration query (world-aligned)."""
+    def _jacobian_drift(self, robot):
+        """(J, J̇q̇) with one Jacobian and one acceleration query (world-aligned), or None for a
+        subclass with its own ``jacobian`` or ``drift`` (its own coordinate)."""
         cls = type(self)
         if cls.jacobian is not _FrameTask.jacobian or cls.drift is not _FrameTask.drift:
-            return super().compute(robot)  # a subclass with its own coordinate
+            return None
         fid = self._fid if self._fid is not None else self._frame(robot)
         J = robot.frame_jacobian(fid, WORLD_ALIGNED)
         a = robot.frame_drift(fid, WORLD_ALIGNED)
         if self.dim != 6:
             J = J[self._rows]
             a = a[self._rows]
-        return J, a, self.desired_acceleration(robot, J)
+        return J, a
+
+    def compute(self, robot):
+        """(J, J̇q̇, f*) with one Jacobian and one acceleration query (world-aligned)."""
+        Ja = self._jacobian_drift(robot)
+        if Ja is None:
+            return super().compute(robot)
+        return Ja[0], Ja[1], self.desired_acceleration(robot, Ja[0])
 
     def pd_terms(self, robot):
-        """(J, J̇q̇, e) of :meth:`compute` (see :meth:`MotionTask.pd_terms`), read from
-        Pinocchio's data directly: the formulation calls it right after ``robot.update``."""
-        cls = type(self)
-        if not pd_stackable(cls):
+        """(J, J̇q̇, e) of :meth:`compute` (see :meth:`MotionTask.pd_terms`)."""
+        if not pd_stackable(type(self)):
             return None
-        if cls.jacobian is not _FrameTask.jacobian or cls.drift is not _FrameTask.drift:
+        Ja = self._jacobian_drift(robot)
+        if Ja is None:
             return super().pd_terms(robot)
-        fid = self._fid if self._fid is not None else self._frame(robot)
-        model, data = robot.model, robot.data
-        J = pin.getFrameJacobian(model, data, fid, WORLD_ALIGNED)
-        a = pin.getFrameClassicalAcceleration(model, data, fid, WORLD_ALIGNED).vector
-        if self.dim != 6:
-            J = J[self._rows]
-            a = a[self._rows]
-        return J, a, self.error(robot)
+        return Ja[0], Ja[1], self.error(robot)
 
     def jacobian(self, robot):
         return robot.frame_jacobian(self._frame(robot), WORLD_ALIGNED)[self._rows]

@@ -15,20 +15,16 @@ def _metrics(**extra):
     return m
 
 
-def test_table_has_the_replayed_time_and_the_ratio_to_the_benchmark(tmp_path):
+def test_table_has_the_replayed_time_and_the_ratios_to_case_a(tmp_path):
     (tmp_path / "walk").mkdir()
     (tmp_path / "stand").mkdir()
     (tmp_path / "walk" / "metrics.json").write_text(json.dumps(_metrics(
         controller_time_replayed_us={"median": 250.0, "p95": 400.0}, controller_time_ratio_to_case_a=1.25,
         controller_time_replayed_ratio_to_case_a=1.04)))
-    (tmp_path / "stand" / "metrics.json").write_text(json.dumps(_metrics(behaviour="stand")))
-    bench = tmp_path / "bench.json"
-    bench.write_text(json.dumps({"cases": {"double_support": {"qp_proxsuite": {"median_us": 200.0}}}}))
-    text = table([tmp_path / "walk", tmp_path / "stand", tmp_path / "missing"], bench)
-    lines = text.splitlines()
-    assert "ctrl ÷ bench (a)" in lines[0] and "replayed median/p95" in lines[0]
+    (tmp_path / "stand" / "metrics.json").write_text(json.dumps(_metrics(behaviour="stand", controller_time_ratio_to_case_a=1.5)))
+    lines = table([tmp_path / "walk", tmp_path / "stand", tmp_path / "missing"]).splitlines()
+    assert len(lines) == 4  # header, separator, the two runs with a metrics.json
+    assert "ctrl ÷ case (a), same run" in lines[0] and "replayed median/p95" in lines[0]
     walk, stand = lines[2], lines[3]
-    assert "250 / 400" in walk and walk.endswith("| 1.25 | 1.04 | 1.50 |")
-    assert "| stand |" in stand and "|  |" in stand  # no replay for standing
-    assert "200 µs median" in lines[-1]
-    assert "ctrl ÷ bench" not in table([tmp_path / "walk"])  # no benchmark file: no ratio column
+    assert "250 / 400" in walk and walk.endswith("| 1.25 | 1.04 |")
+    assert "| stand |" in stand and stand.endswith("| 1.50 |  |")  # no replay for standing

@@ -79,8 +79,8 @@ class TorqueProblem:
 class TaskTerms:
     """Every task's terms at one state, stacked (motion tasks first, then force tasks):
     ``J_m``, ``d_m`` (J̇q̇), ``fs_m`` (f* of (21)) for the motion rows, ``G_f``, ``t_f`` for the
-    force rows (None when there are none); per task in ``row_order`` its first row
-    (``row_offsets``) and row count (``row_counts``); ``Js``, ``drifts``, ``forces`` the
+    force rows (None when there are none); per task, motion tasks then force tasks, its first
+    row (``row_offsets``) and row count (``row_counts``); ``Js``, ``drifts``, ``forces`` the
     per-task blocks."""
 
     mtasks: list
@@ -93,7 +93,6 @@ class TaskTerms:
     fs_m: np.ndarray | None
     G_f: np.ndarray | None
     t_f: np.ndarray | None
-    row_order: list
     row_offsets: list
     row_counts: list
 
@@ -157,7 +156,7 @@ def task_terms(robot, contacts, tasks) -> TaskTerms:
     for m in counts:
         offsets.append(i)
         i += m
-    return TaskTerms(mtasks, ftasks, Js, drifts, force, J_m, d_m, fs_m, G_f, t_f, mtasks + ftasks, offsets, counts)
+    return TaskTerms(mtasks, ftasks, Js, drifts, force, J_m, d_m, fs_m, G_f, t_f, offsets, counts)
 
 
 def build_problem(robot, contacts, tasks) -> TorqueProblem:

@@ -48,6 +48,33 @@ def _shape(H, A, C, lb):
     return (H.shape[0], A.shape[0], C.shape[0], lb is not None)
 
 
+def _equality_step(U, g, E, e):
+    """(x, λ) of min ½xᵀHx + gᵀx s.t. E x = e, from H's upper Cholesky factor ``U``:
+
+        x₀ = −H⁻¹g,   (E H⁻¹ Eᵀ) λ = e − E x₀,   x = x₀ + H⁻¹Eᵀλ
+
+    (the Lagrange multipliers of E x = e are −λ); None when E H⁻¹ Eᵀ is not numerically
+    positive definite (dependent rows: the back-end decides)."""
+    # U⁻¹ and products rather than LAPACK's multi-column triangular solves: OpenBLAS
+    # threads dtrsm even at this size, which costs milliseconds on a loaded machine
+    Ui, info = _dtrtri(U, lower=0)
+    if info != 0:
+        return None
+    x = Ui @ (g @ Ui)
+    np.negative(x, out=x)
+    B = E @ Ui  # H⁻¹ = Ui Uiᵀ, S = B Bᵀ
+    S = B @ B.T
+    V, info = _dpotrf(S, lower=0, clean=1, overwrite_a=1)
+    if info != 0:
+        return None
+    piv = V.diagonal()
+    if piv.min() <= 1e-12 * piv.max():
+        return None
+    lam = _dpotrs(V, e - E @ x, lower=0)[0]
+    x += Ui @ (lam @ B)
+    return x, lam
+
+
 def inactive_set_solution(H, g, A, b, C, u, lb, ub, l=None) -> QPSolution | None:
     """The QP's exact optimum when no inequality is active, else ``None``.
 
@@ -72,23 +99,10 @@ def inactive_set_solution(H, g, A, b, C, u, lb, ub, l=None) -> QPSolution | None
         x = _dpotrs(U, g, lower=0)[0]  # one right-hand side: never threaded (measured)
         np.negative(x, out=x)
     else:
-        # U⁻¹ and products rather than LAPACK's multi-column triangular solves: OpenBLAS
-        # threads dtrsm even at this size, which costs milliseconds on a loaded machine
-        Ui, info = _dtrtri(U, lower=0)
-        if info != 0:
+        step = _equality_step(U, g, A, b)
+        if step is None:
             return None
-        x = Ui @ (g @ Ui)
-        np.negative(x, out=x)
-        B = A @ Ui  # H⁻¹ = Ui Uiᵀ, S = B Bᵀ
-        S = B @ B.T
-        V, info = _dpotrf(S, lower=0, clean=1, overwrite_a=1)
-        if info != 0:
-            return None
-        piv = V.diagonal()
-        if piv.min() <= 1e-12 * piv.max():  # dependent equalities: the solver decides
-            return None
-        lam = _dpotrs(V, b - A @ x, lower=0)[0]
-        x += Ui @ (lam @ B)
+        x = step[0]
     if C.shape[0]:
         Cx = C @ x
         if not (Cx <= u).all() or (l is not None and not (Cx >= l).all()):
@@ -142,6 +156,13 @@ def active_set_of(x, C, u, lb, ub, l=None, rtol: float = 1e-9) -> ActiveSet:
                      tuple(bl.tolist() if len(bl) else ()), C.shape[0], len(x))
 
 
+def _holds(slack, active) -> bool:
+    """Every slack ≥ 0 except at the ``active`` indices (held with equality); False for NaN."""
+    if active:
+        slack[list(active)] = 0.0
+    return bool(slack.min() >= 0.0)
+
+
 def active_set_solution(H, g, A, b, C, u, lb, ub, l, active: ActiveSet) -> QPSolution | None:
     """The QP's exact optimum when ``active`` is its active set, else ``None``.
 
@@ -185,20 +206,10 @@ def active_set_solution(H, g, A, b, C, u, lb, ub, l, active: ActiveSet) -> QPSol
     U, info = _dpotrf(H.T, lower=0, clean=1, overwrite_a=0)
     if info != 0:
         return None
-    Ui, info = _dtrtri(U, lower=0)
-    if info != 0:
+    step = _equality_step(U, g, E, e)
+    if step is None:
         return None
-    x = Ui @ (g @ Ui)
-    np.negative(x, out=x)
-    B = E @ Ui  # H⁻¹ = Ui Uiᵀ, S = B Bᵀ
-    S = B @ B.T
-    V, info = _dpotrf(S, lower=0, clean=1, overwrite_a=1)
-    if info != 0:
-        return None
-    piv = V.diagonal()
-    if piv.min() <= 1e-12 * piv.max():  # dependent active rows: the back-end decides
-        return None
-    lam = _dpotrs(V, e - E @ x, lower=0)[0]
+    x, lam = step
     # multiplier signs (ν = −λ): ν ≥ 0 on upper rows and x ≤ ub, ν ≤ 0 on lower rows and lb ≤ x
     i = A.shape[0]
     for idx, sign in ((up, 1.0), (lo, -1.0), (bu, 1.0), (bl, -1.0)):
@@ -206,32 +217,13 @@ def active_set_solution(H, g, A, b, C, u, lb, ub, l, active: ActiveSet) -> QPSol
             if (sign * lam[i : i + len(idx)]).max() > 0.0:
                 return None
             i += len(idx)
-    x += Ui @ (lam @ B)
     # every inequality (the active ones hold with equality by construction; NaN fails)
     if C.shape[0]:
         Cx = C @ x
-        slack = u - Cx
-        if up:
-            slack[list(up)] = 0.0
-        if not slack.min() >= 0.0:
+        if not _holds(u - Cx, up) or (l is not None and not _holds(Cx - l, lo)):
             return None
-        if l is not None:
-            slack = Cx - l
-            if lo:
-                slack[list(lo)] = 0.0
-            if not slack.min() >= 0.0:
-                return None
-    if lb is not None:
-        slack = ub - x
-        if bu:
-            slack[list(bu)] = 0.0
-        if not slack.min() >= 0.0:
-            return None
-        slack = x - lb
-        if bl:
-            slack[list(bl)] = 0.0
-        if not slack.min() >= 0.0:
-            return None
+    if lb is not None and not (_holds(ub - x, bu) and _holds(x - lb, bl)):
+        return None
     if not math.isfinite(x @ x):
         return None
     return QPSolution(x, True, ACTIVE_SET_STATUS, 0)

@@ -557,6 +557,9 @@ class Ladder(Behaviour):
         parser.add_argument("--pace", type=float, default=1.0, help="scale every phase duration by this factor")
         # DAQP by default here (not ProxSuite): the climb is a closed loop that amplifies
         # round-off, and only DAQP gives the same digits in every process (see Ladder)
+        parser.add_argument("--warm-active-set", action="store_true",
+                            help="answer active steps with the last active set first, as the other behaviours do "
+                                 "(off here: the climb is sensitive to it, see the README)")
         parser.set_defaults(solver="daqp")
 
     @classmethod
@@ -564,14 +567,15 @@ class Ladder(Behaviour):
         return cls(robot, rungs=args.rungs, spacing=args.spacing, incline_deg=args.incline, rung_shape=args.rung_shape,
                    rung_radius=args.rung_radius, ladder_distance=args.ladder_distance, ladder_width=args.ladder_width,
                    rung_friction=args.rung_friction, mu=args.mu, grasp=args.grasp, hands_above=args.hands_above,
-                   pace=args.pace, controller=args.controller, solver=args.solver)
+                   pace=args.pace, controller=args.controller, solver=args.solver,
+                   warm_active_set=args.warm_active_set)
 
     def __init__(self, robot, *, rungs: int = 4, spacing: float | None = None, incline_deg: float = 90.0,
                  rung_shape: str = "round", rung_radius: float | None = None, ladder_distance: float | None = None,
                  ladder_width: float | None = None, rung_friction: float = 0.8, mu: float = 0.6, grasp: str = "fixed",
                  hands_above: int | None = None, pace: float = 1.0, controller: str = "qp", solver: str = "daqp",
                  touchdown_n: float | None = None, grasp_tolerance: float = 0.012, landing_gain_ratio: float = 0.25,
-                 regularization: float = 1e-7, **overrides):
+                 regularization: float = 1e-7, warm_active_set: bool = False, **overrides):
         super().__init__(robot)
         if controller != "qp":
             raise wbc.WbcError("ladder climbing needs the QP controller (bilateral contacts, transitions, soft tasks)")
@@ -700,11 +704,10 @@ class Ladder(Behaviour):
                                        solver=solver,
                                        regularization=regularization,
                                        solver_options={"eps_abs": 1e-7} if solver == "proxsuite" else None,
-                                       # every active step solved by the back-end, as validated: the climb
-                                       # amplifies differences of ~1e-6 (relative) between two exact
-                                       # solutions (the last active set's agrees with DAQP to 1.3e-6;
-                                       # with it, the vertical climb falls in phase 26 of 40, measured)
-                                       warm_active_set=False)
+                                       # off by default: every active step solved by the back-end, as
+                                       # validated; the climb amplifies the ~1e-6 (relative) differences
+                                       # between the last active set's exact optimum and DAQP's (README)
+                                       warm_active_set=warm_active_set)
 
         # ---- state
         self.foot_rung = {s: 0 for s in SIDES}
