@@ -15,7 +15,7 @@ com = ComTask(robot.com + [0.0, 0.02, -0.01], kp=100.0)             # move the C
 torso = FrameOrientationTask("torso_2_link", np.eye(3), kp=30.0)
 posture = PostureTask(robot, q, kp=10.0, weight=1e-3)
 
-controller = wbc.QPController(robot, feet, [com, torso, posture], energy_weight=0.1)
+controller = wbc.QPController(robot, feet, [com, torso, posture])    # η = 0.1: the energy's weight
 result = controller.step(q, v)                       # τ^k, predicted q̈ and f_c, status
 
 print("tau_k [N·m]:", np.round(result.tau[:6], 1), "...")

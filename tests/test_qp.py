@@ -208,6 +208,11 @@ def test_lower_priority_never_changes_the_higher_level(robot, hard):
     assert np.linalg.norm(Jp @ both.qdd + dp - fp) < np.linalg.norm(Jp @ alone.qdd + dp - fp) - 1e-3
 
 
+#: η of the _backend_cases problems, the value they were designed at: with the default 0.1 the
+#: energy weighs enough to keep the "friction_active" forces inside their pyramid
+CASE_ETA = 1e-3
+
+
 def _backend_cases(robot):
     rng = np.random.default_rng(6)
     out = []
@@ -237,7 +242,8 @@ def test_backends_agree(robot):
         res = {}
         for solver in ("proxsuite", "daqp", "osqp"):
             # the back-ends themselves: no inactive-set shortcut
-            res[solver] = wbc.QPController(robot, contacts, tasks, solver=solver, inactive_shortcut=False).compute(q, v)
+            res[solver] = wbc.QPController(robot, contacts, tasks, solver=solver, inactive_shortcut=False,
+                                           energy_weight=CASE_ETA).compute(q, v)
             assert res[solver].status.qp_status != "SOLVED_NO_ACTIVE_INEQUALITY"
             assert not res[solver].status.fallback, (name, solver, res[solver].status.message)
             assert_contacts_hold(contacts, res[solver], tol=1e-6 if solver != "osqp" else 1e-4)
@@ -256,7 +262,7 @@ def test_backends_agree(robot):
 def test_friction_active_case_is_really_active(robot):
     """The 'friction_active' problem of test_backends_agree has friction bounds at their limit."""
     name, q, v, contacts, tasks = _backend_cases(robot)[2]
-    res = wbc.QPController(robot, contacts, tasks).compute(q, v)
+    res = wbc.QPController(robot, contacts, tasks, energy_weight=CASE_ETA).compute(q, v)
     uses = [res.status.contact_margins[c.name]["friction_use"] for c in contacts]
     assert max(uses) > 0.7  # on a pyramid face: ≥ cos(45°) of the cone
 
@@ -601,8 +607,8 @@ def test_inactive_shortcut_hands_active_problems_to_the_backend(robot):
     for name, q, v, contacts, tasks in _backend_cases(robot):
         if name not in ("soft", "friction_active"):
             continue
-        on = wbc.QPController(robot, contacts, tasks).compute(q, v)
-        off = wbc.QPController(robot, contacts, tasks, inactive_shortcut=False).compute(q, v)
+        on = wbc.QPController(robot, contacts, tasks, energy_weight=CASE_ETA).compute(q, v)
+        off = wbc.QPController(robot, contacts, tasks, inactive_shortcut=False, energy_weight=CASE_ETA).compute(q, v)
         assert on.status.ok and off.status.ok
         if name == "soft":
             assert on.status.qp_status == "SOLVED_NO_ACTIVE_INEQUALITY" and on.status.iterations == 0
@@ -664,13 +670,13 @@ def test_last_active_set_answers_the_next_active_step(robot):
     for name, q, v, contacts, tasks in _backend_cases(robot):
         if name != "friction_active":
             continue
-        ctrl = wbc.QPController(robot, contacts, tasks)
+        ctrl = wbc.QPController(robot, contacts, tasks, energy_weight=CASE_ETA)
         first = ctrl.compute(q, v)
         assert first.status.qp_status == "PROXQP_SOLVED"
         q2 = q.copy()
         q2[7:] += 1e-5  # the next control step: a slightly different problem
         second = ctrl.compute(q2, v)
-        off = wbc.QPController(robot, contacts, tasks, inactive_shortcut=False).compute(q2, v)
+        off = wbc.QPController(robot, contacts, tasks, inactive_shortcut=False, energy_weight=CASE_ETA).compute(q2, v)
         assert second.status.qp_status == ACTIVE_SET_STATUS and second.status.iterations == 0
         assert_contacts_hold(contacts, second)
         assert np.linalg.norm(second.tau - off.tau) < 5e-5 * np.linalg.norm(off.tau)

@@ -16,8 +16,8 @@ Controllers:
 - ``closed_form``: :class:`~wbc.closed_form.ClosedFormController`, the motion tasks as the
   operational-space task of (30), the posture in the null space (34), clipping (35)–(40) on.
 - ``qp_<backend>`` (``proxsuite``, ``osqp``, ``daqp``): :class:`~wbc.qp.QPController` as
-  typically used, every task soft at one level (weights below), contact conditions and
-  torque limits as constraints.
+  typically used, every task soft at one level (weights below, η = :data:`ENERGY_WEIGHT`),
+  contact conditions and torque limits as constraints.
 - ``qp_<backend>_hard``: the motion tasks as hard equalities, the posture soft at the same
   level (one QP per step, the variant the closed-form comparison is about).
 - ``qp_<backend>_backend``: ``qp_<backend>`` with ``inactive_shortcut=False``: every step
@@ -58,6 +58,10 @@ from .solvers import DIRECT_STATUSES
 CONTROL_STEP_BOUND_US = {"median": 200.0, "p95": 300.0}
 WEIGHTS = {"com": 1.0, "torso": 1.0, "swing": 1.0, "hand": 1.0, "posture": 1e-2}
 CASES = ("double_support", "single_support", "double_support_hand")
+#: η of every benchmarked QP. The benchmark's problems are fixed definitions, not the library's
+#: defaults: this is the value docs/bench*.json were measured at (``QPController``'s default
+#: until it became 0.1), and the one at which ``double_support_cop`` keeps its CoP bounds active
+ENERGY_WEIGHT = 1e-3
 EXTRA_CASES = ("double_support_cop",)
 BACKENDS = ("proxsuite", "osqp", "daqp")
 
@@ -146,7 +150,8 @@ def build_case(robot, case: str, controller: str, backend: str = "proxsuite", ha
     if cf:
         ctrl = wbc.ClosedFormController(robot, contacts, tasks)
     else:
-        ctrl = wbc.QPController(robot, contacts, tasks, solver=backend, inactive_shortcut=shortcut)
+        ctrl = wbc.QPController(robot, contacts, tasks, solver=backend, inactive_shortcut=shortcut,
+                                energy_weight=ENERGY_WEIGHT)
     return ctrl, q0
 
 

@@ -95,7 +95,10 @@ class QPController(Controller):
     solver : ``"proxsuite"`` (default), ``"daqp"``, ``"osqp"`` (persistent, warm-started
         back-ends of :mod:`wbc.solvers`) or any other ``qpsolvers`` name.
     energy : ``"total"`` (½ q̈ᵀAq̈ with the bias, default) or ``"torque"`` (the paper's (26)).
-    energy_weight : η, the weight of the energy against the soft tasks.
+    energy_weight : η, the weight of the energy against the soft tasks (default 0.1, the
+        value every behaviour of :mod:`sims` is tuned at: with 1e-3 Talos's QP swings the free
+        arms as reaction wheels up to their torque limits and falls in single support; with 1
+        the tasks lag).
     regularization : ε (shared with the closed form, see the module docstring).
     torque_limits : (k,) |τ| bounds; default the URDF's; ``False`` disables.
     joint_limits, velocity_limits : bound q̈ so the joints stop before their position limits /
@@ -125,7 +128,7 @@ class QPController(Controller):
     solver_name = "proxsuite"
 
     def __init__(self, robot, contacts=(), tasks=(), *, solver: str = "proxsuite", energy: str = "total",
-                 energy_weight: float = 1e-3, regularization: float = DEFAULT_REGULARIZATION,
+                 energy_weight: float = 0.1, regularization: float = DEFAULT_REGULARIZATION,
                  torque_limits=None, joint_limits: bool = False, velocity_limits: bool = False,
                  limit_horizon: float = 0.05, relax_weight: float = 1e4, fallback_blend_steps: int = 20,
                  solver_options: dict | None = None, diagnose: bool = True, regularization_scale: str = "energy",

@@ -520,6 +520,11 @@ class KeepBehindTask(MotionTask):
 
 
 # ============================================================================ behaviour
+#: η of the ladder's QP (see :class:`wbc.QPController`): 1e-3, at which the climb was designed
+#: and validated, not the library's default 0.1
+ENERGY_WEIGHT = 1e-3
+
+
 class _RecordingQP(wbc.QPController):
     """The QP controller, keeping its last result (the hands' predicted forces are logged by
     the behaviour, not by the run log's tracked contacts)."""
@@ -702,6 +707,9 @@ class Ladder(Behaviour):
         self.controller = _RecordingQP(robot, contacts, [self.com_task, self.pelvis_task, self.posture,
                                                          *self.force_tasks.values()],
                                        solver=solver,
+                                       # η: the value the climb was designed and validated at (the QP's
+                                       # default until it became 0.1; the climb was not re-tuned)
+                                       energy_weight=ENERGY_WEIGHT,
                                        regularization=regularization,
                                        solver_options={"eps_abs": 1e-7} if solver == "proxsuite" else None,
                                        # off by default: every active step solved by the back-end, as
