@@ -362,9 +362,10 @@ def test_level_regularization_is_the_closed_form_for_hard_tasks(robot):
 
 
 def test_joint_limits_bound_the_acceleration(robot):
-    """``joint_limits=True``: a joint 0.01 rad below its upper limit, with a posture task pulling it
-    0.5 rad beyond, may accelerate at most so that it stops before the limit over
-    ``limit_horizon`` (q̈ ≤ 2 (q_max − q − q̇ h)/h²); without the option it is not bounded."""
+    """``joint_limits=True``: a joint 0.01 rad below its upper limit, at rest, with a posture task
+    pulling it 0.5 rad beyond, may accelerate at most 2 (q_max − q)/h² toward it (h =
+    ``limit_horizon``, :func:`wbc.qp.position_limit_accelerations` at q̇ = 0); without the option
+    it is not bounded."""
     contacts = [foot_contact(robot, "left"), foot_contact(robot, "right")]
     j = robot.model.getJointId("arm_left_4_joint")
     iq, iv = robot.model.joints[j].idx_q, robot.model.joints[j].idx_v
@@ -383,6 +384,55 @@ def test_joint_limits_bound_the_acceleration(robot):
     assert free.qdd[iv] > bound + 1.0  # the posture wants more than the limit allows
     assert lim.status.ok and lim.qdd[iv] <= bound + 1e-6
     assert lim.qdd[iv] == pytest.approx(bound, rel=1e-3)
+
+
+def _limit_approach(robot, bound_fn=None, steps=600, d0=0.3):
+    """Integrate the controller's own q̈ (the model is the plant: semi-implicit Euler, 1 ms) for a
+    joint starting at rest ``d0`` below its upper limit with a stiff posture task pulling it 0.5
+    rad beyond; returns the largest q − q_max reached."""
+    import pinocchio as pin
+    import wbc.qp as wqp
+
+    contacts = [foot_contact(robot, "left"), foot_contact(robot, "right")]
+    j = robot.model.getJointId("arm_left_4_joint")
+    iq = robot.model.joints[j].idx_q
+    q = robot.q_reference()
+    qmax = robot.model.upperPositionLimit[iq]
+    q[iq] = qmax - d0
+    v = np.zeros(robot.nv)
+    robot.update(q, v)
+    target = q.copy()
+    target[iq] = qmax + 0.5
+    tasks = [ComTask(robot.com.copy(), kp=50.0), PostureTask(robot, target, joints=["arm_left_4_joint"], kp=100.0, weight=1.0)]
+    saved = wqp.position_limit_accelerations
+    if bound_fn is not None:
+        wqp.position_limit_accelerations = bound_fn
+    try:
+        ctrl = wbc.QPController(robot, contacts, tasks, joint_limits=True, limit_horizon=0.05)
+        worst = -np.inf
+        for _ in range(steps):
+            res = ctrl.compute(q, v)
+            assert res.status.ok
+            v = v + 1e-3 * res.qdd
+            q = pin.integrate(robot.model, q, v * 1e-3)
+            worst = max(worst, q[iq] - qmax)
+    finally:
+        wqp.position_limit_accelerations = saved
+    return worst
+
+
+def test_joint_limit_bound_never_lets_the_joint_overshoot(robot):
+    """Closed loop on the model itself: the joint pulled 0.5 rad beyond its limit from 0.3 rad
+    below comes to rest at the limit without crossing it (the critically damped bound of
+    :func:`wbc.qp.position_limit_accelerations`; 1e-6 rad allows for the 1 ms discretisation).
+    The end-point bound q(h) ≤ q_max, i.e. the same spring with damping ratio 1/√2, overshoots by
+    ~e^{−π} of the 0.3 rad (measured 9 mrad): the check tells the two apart."""
+    assert _limit_approach(robot) < 1e-6
+
+    def end_point(q, v, q_min, q_max, h):
+        return 2 * (q_min - q - v * h) / h**2, 2 * (q_max - q - v * h) / h**2
+
+    assert _limit_approach(robot, end_point) > 5e-3
 
 
 @pytest.mark.parametrize("solver", ["proxsuite", "daqp", "osqp"])

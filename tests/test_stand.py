@@ -51,7 +51,7 @@ def test_cli_writes_log_metrics_plots_and_video(tmp_path):
     assert code == 0
     metrics = json.loads((out / "metrics.json").read_text())
     for key in ("fell", "duration_s", "max_friction_use", "min_normal_force_n", "max_foot_slip_m", "com_error_rms_m",
-                "controller_time_us", "qp_failures", "real_time_factor"):
+                "controller_time_us", "qp_failures", "real_time_factor", "joint_limits"):
         assert key in metrics
     assert set(metrics["controller_time_us"]) == {"median", "p95"}
     bound, t = metrics["controller_time_bound_us"], metrics["controller_time_us"]
@@ -67,3 +67,25 @@ def test_cli_writes_log_metrics_plots_and_video(tmp_path):
 def test_cli_rejects_a_malformed_push(capsys):
     assert main(["stand", "--duration", "0.1", "--push", "torso_2_link:150:0.1", "--quiet"]) == 2
     assert "LINK:FX,FY,FZ:DURATION:START" in capsys.readouterr().err
+
+
+def test_joint_limit_metrics_count_the_steps_at_a_bound():
+    """``joint_limits`` in metrics.json from a synthetic log: a knee that touches its upper bound
+    at 2 of 10 steps (once 5 mrad past it), a gripper resting on its bound from the start (not
+    counted, listed apart)."""
+    from sims.behaviours.base import AT_LIMIT_RAD, joint_limit_metrics
+
+    robot = wbc.load_robot("talos")
+    model = robot.model
+    q = np.tile(robot.q_reference(), (10, 1))
+    knee = model.joints[model.getJointId("leg_left_4_joint")].idx_q
+    grip = model.joints[model.getJointId("gripper_left_joint")].idx_q
+    qmax = model.upperPositionLimit[knee]
+    q[3, knee] = qmax - 0.5 * AT_LIMIT_RAD
+    q[4, knee] = qmax + 5e-3
+    q[:, grip] = model.lowerPositionLimit[grip]
+    m = joint_limit_metrics(robot, q)
+    assert m["joints_at_limit"] == {"leg_left_4_joint": pytest.approx(0.2)}
+    assert m["fraction_at_limit"] == pytest.approx(0.2)
+    assert m["max_beyond_rad"] == pytest.approx(5e-3)
+    assert "gripper_left_joint" in m["joints_starting_at_limit"]

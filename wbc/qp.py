@@ -101,8 +101,9 @@ class QPController(Controller):
         the tasks lag).
     regularization : ε (shared with the closed form, see the module docstring).
     torque_limits : (k,) |τ| bounds; default the URDF's; ``False`` disables.
-    joint_limits, velocity_limits : bound q̈ so the joints stop before their position limits /
-        stay under their velocity limits over ``limit_horizon`` seconds.
+    joint_limits, velocity_limits : bound q̈ so the joints stop before their position limits
+        (:func:`position_limit_accelerations`) / reach at most their velocity limits,
+        q̈ ≤ (q̇_max − q̇)/h, both with h = ``limit_horizon`` seconds.
     relax_weight : weight of hard tasks turned soft when the hard problem is infeasible.
     fallback_blend_steps : steps over which the fallback blends from the last good torque.
     solver_options : keywords for the back-end (e.g. ``{"eps_abs": 1e-7}`` for ProxSuite).
@@ -296,8 +297,9 @@ class QPController(Controller):
             if self.joint_limits:
                 qmin = robot.model.lowerPositionLimit[-len(idx):]
                 qmax = robot.model.upperPositionLimit[-len(idx):]
-                lo = np.maximum(lo, 2 * (qmin - qj[-len(idx):] - vj * h) / h**2)
-                hi = np.minimum(hi, 2 * (qmax - qj[-len(idx):] - vj * h) / h**2)
+                plo, phi = position_limit_accelerations(qj[-len(idx):], vj, qmin, qmax, h)
+                lo = np.maximum(lo, plo)
+                hi = np.minimum(hi, phi)
             if self.velocity_limits:
                 vmax = robot.model.velocityLimit[idx]
                 lo = np.maximum(lo, (-vmax - vj) / h)
@@ -526,6 +528,25 @@ class QPController(Controller):
     def _report(self, tau, prob, status: ControlStatus) -> ControlResult:
         """q̈, f_c, task residuals and exact contact margins (:func:`wbc.result.fast_report`)."""
         return fast_report(tau, prob, prob.cd.contacts, status)
+
+
+def position_limit_accelerations(q, v, q_min, q_max, h: float):
+    """(q̈_lo, q̈_hi): the accelerations that keep each joint inside [q_min, q_max],
+
+        q̈ ≤ k_p (q_max − q) − k_d q̇,   q̈ ≥ k_p (q_min − q) − k_d q̇,   k_p = 2/h²,  k_d = 2√k_p = 2√2/h,
+
+    a critically damped spring-damper toward each limit. When the upper bound binds, the
+    distance d = q_max − q follows d̈ + k_d ḋ + k_p d ≥ 0, whose impulse response
+    t e^{−λt} (λ = √k_p = √2/h) is non-negative: d then stays above the solution of the
+    equality, (d₀ + (ḋ₀ + λ d₀) t) e^{−λt}, which never crosses zero when q̇₀ ≤ λ d₀ (a joint
+    at rest inside its limits, or one that was not pressing on the bound). The end-point
+    bound over h, q(h) = q + q̇h + ½q̈h² ≤ q_max, i.e. k_d = 2/h, is the same spring with
+    damping ratio 1/√2: its joint overshoots by up to e^{−π} ≈ 4 % of the distance at which
+    it started pressing (measured: 9–12 mrad from 0.3 rad, tests/test_qp.py)."""
+    kp = 2.0 / h**2
+    kd = 2.0 * math.sqrt(kp)
+    damp = kd * v
+    return kp * (q_min - q) - damp, kp * (q_max - q) - damp
 
 
 def _row_basis(A: np.ndarray, rtol: float = 1e-10) -> np.ndarray:

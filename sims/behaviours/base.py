@@ -174,7 +174,44 @@ def base_metrics(beh, log, *, fell, fell_at, wall_time) -> dict:
         "first_failures": [{"t": t_, "message": msg} for t_, msg in log.failures[:5]],
         "real_time_factor": duration / wall_time if wall_time > 0 else None,
         "contacts": per_contact,
+        "joint_limits": joint_limit_metrics(beh.robot, log["q"]),
     }
+
+
+#: a joint counts as at its limit in the plant within this distance of its URDF bound (rad)
+AT_LIMIT_RAD = 1e-3
+
+
+def joint_limit_metrics(robot, q_log) -> dict:
+    """How the plant's joints used their URDF position limits (which PyBullet enforces; the
+    controller knows them only with ``joint_limits=True``): ``fraction_at_limit``, of the
+    control steps, with at least one actuated joint within :data:`AT_LIMIT_RAD` of a bound (or
+    beyond); ``joints_at_limit``, that fraction per joint (the joints that reach one);
+    ``max_beyond_rad``, the largest excursion past a bound (0 when none). A joint already at a
+    bound in the first logged state (Talos's grippers rest on theirs) is not counted, and is
+    listed in ``joints_starting_at_limit``."""
+    model = robot.model
+    idx, lo, hi, names = [], [], [], []
+    for name in robot.actuated_joint_names:
+        j = model.joints[model.getJointId(name)]
+        if j.nq != 1:
+            continue
+        a, b = model.lowerPositionLimit[j.idx_q], model.upperPositionLimit[j.idx_q]
+        if np.isfinite(a) and np.isfinite(b) and b > a:
+            idx.append(j.idx_q), lo.append(a), hi.append(b), names.append(name)
+    if not idx or not len(q_log):
+        return {"fraction_at_limit": 0.0, "joints_at_limit": {}, "max_beyond_rad": 0.0, "joints_starting_at_limit": []}
+    qj = np.asarray(q_log)[:, idx]
+    gap = np.minimum(qj - np.array(lo), np.array(hi) - qj)  # < 0: past a bound
+    at = gap < AT_LIMIT_RAD
+    start = at[0].copy()
+    at[:, start] = False
+    per_joint = at.mean(axis=0)
+    moving = gap[:, ~start]
+    return {"fraction_at_limit": float(at.any(axis=1).mean()),
+            "joints_at_limit": {n: float(f) for n, f in zip(names, per_joint) if f > 0},
+            "max_beyond_rad": float(max(0.0, -moving.min())) if moving.size else 0.0,
+            "joints_starting_at_limit": [n for n, s0 in zip(names, start) if s0]}
 
 
 def _within_bound(times) -> bool:
