@@ -25,5 +25,6 @@ results: install
 	$(PYTHON) -m sims walk --robot talos --steps 8 --step-length 0.1 --turn 90 --out $(FINAL)/walk_turn --quiet
 	$(PYTHON) -m sims walk --robot g1 --steps 10 --out $(FINAL)/walk_g1 --quiet
 	$(PYTHON) -m sims jump --robot talos --height 0.05 --out $(FINAL)/jump --quiet
+	$(PYTHON) -m sims jump --robot talos --height 0.05 --joint-limits --out $(FINAL)/jump_joint_limits --quiet
 	$(PYTHON) -m sims window --robot talos --force 20 --out $(FINAL)/window --quiet
-	$(PYTHON) -m sims.report $(FINAL)/stand $(FINAL)/stand_g1 $(FINAL)/walk $(FINAL)/walk_push $(FINAL)/walk_turn $(FINAL)/walk_g1 $(FINAL)/jump $(FINAL)/window
+	$(PYTHON) -m sims.report $(FINAL)/stand $(FINAL)/stand_g1 $(FINAL)/walk $(FINAL)/walk_push $(FINAL)/walk_turn $(FINAL)/walk_g1 $(FINAL)/jump $(FINAL)/jump_joint_limits $(FINAL)/window

@@ -35,6 +35,9 @@ def _common(p: argparse.ArgumentParser, duration: float) -> None:
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     p.add_argument("--no-baseline", action="store_true",
                    help="skip timing the benchmark's case (a) before and after the run (benchmark_case_a_us)")
+    p.add_argument("--joint-limits", action=argparse.BooleanOptionalAction, default=None,
+                   help="the QP's q̈ bounds that keep the joints inside their URDF limits "
+                        "(QPController(joint_limits=...); default: the behaviour's own, on for window)")
     p.add_argument("--replay-timing", action=argparse.BooleanOptionalAction, default=None,
                    help="after the run, replay its control steps without the plant and report the controller's "
                         "time back to back (controller_time_replayed_us; default: on for walk)")
@@ -62,7 +65,12 @@ def make_behaviour(args):
 
     robot = wbc.load_robot(args.robot)
     name = "stand" if args.behaviour == "push-sweep" else args.behaviour
-    return BEHAVIOURS[name].from_args(robot, args)
+    beh = BEHAVIOURS[name].from_args(robot, args)
+    if getattr(args, "joint_limits", None) is not None:
+        if not hasattr(beh.controller, "joint_limits"):
+            raise wbc.WbcError(f"--joint-limits needs the QP controller ({type(beh.controller).__name__} has no q̈ bounds)")
+        beh.controller.joint_limits = bool(args.joint_limits)
+    return beh
 
 
 def run_once(args, pushes=None, out=None, quiet=None) -> dict:

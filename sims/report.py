@@ -24,6 +24,9 @@ COLUMNS = [
     ("replayed median/p95 [µs]", lambda d, m: f"{m['controller_time_replayed_us']['median']:.0f} / "
                                              f"{m['controller_time_replayed_us']['p95']:.0f}"
                                              if "controller_time_replayed_us" in m else ""),
+    ("at a joint limit [%] / past it [mrad]", lambda d, m: f"{100 * m['joint_limits']['fraction_at_limit']:.1f} / "
+                                                         f"{1000 * m['joint_limits']['max_beyond_rad']:.1f}"
+                                                         if "joint_limits" in m else ""),
     ("QP failures", lambda d, m: m.get("qp_failures")),
     ("RTF", lambda d, m: f"{m['real_time_factor']:.2f}" if m.get("real_time_factor") else ""),
 ]

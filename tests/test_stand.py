@@ -89,3 +89,13 @@ def test_joint_limit_metrics_count_the_steps_at_a_bound():
     assert m["fraction_at_limit"] == pytest.approx(0.2)
     assert m["max_beyond_rad"] == pytest.approx(5e-3)
     assert "gripper_left_joint" in m["joints_starting_at_limit"]
+
+
+def test_joint_limits_flag_sets_the_qp_bounds_or_names_the_controller_that_has_none(capsys):
+    from sims.cli import build_parser, make_behaviour
+
+    parse = build_parser().parse_args
+    assert make_behaviour(parse(["stand", "--joint-limits"])).controller.joint_limits is True
+    assert make_behaviour(parse(["stand"])).controller.joint_limits is False  # the behaviour's own default
+    assert main(["stand", "--controller", "closed_form", "--joint-limits", "--duration", "0.01", "--no-baseline", "--quiet"]) == 2
+    assert "--joint-limits needs the QP controller" in capsys.readouterr().err
