@@ -13,8 +13,8 @@ from sims.cli import main
 from sims.runner import PushSpec, RunConfig, Runner
 
 
-def run_stand(duration, pushes=(), robot="talos", out=None, video=False):
-    beh = Stand(wbc.load_robot(robot))
+def run_stand(duration, pushes=(), robot="talos", out=None, video=False, controller="qp"):
+    beh = Stand(wbc.load_robot(robot), controller=controller)
     beh.pushes = list(pushes)
     return Runner(beh, RunConfig(duration=duration, pushes=list(pushes), out=out, quiet=True, video=video)).run()
 
@@ -42,6 +42,28 @@ def test_talos_absorbs_a_150N_push_without_lifting_a_foot(direction):
     assert m["max_foot_slip_m"] < 5e-3, "a foot stepped"  # PyBullet's soft contacts creep ~2 mm under the unloaded foot
     assert m["com_max_excursion_m"] > 2e-3, "the push did not move the CoM: was it applied?"
     assert m["com_return_error_m"] < 0.01
+
+
+def test_the_closed_form_stands_and_takes_a_push():
+    """``--controller closed_form``: the paper's Γ^k with every task hard (the torso and the
+    postures at priority 1, in the null space: Talos's pelvis and torso orientations together
+    are singular), 10 N·s on the torso."""
+    m = run_stand(2.0, [PushSpec("torso_2_link", np.array([100.0, 0.0, 0.0]), 0.1, 0.5)], controller="closed_form")
+    assert not m["fell"] and m["qp_failures"] == 0
+    assert m["max_foot_slip_m"] < 1e-3 and m["max_foot_tilt_deg"] < 0.5
+    assert m["com_max_excursion_m"] > 2e-3 and m["com_return_error_m"] < 0.01
+
+
+def test_the_arms_posture_keeps_the_arms_off_their_limits_after_pushes():
+    """The QP's standing after two 150 N pushes, front then side: the arms, free of any
+    operational task, are brought back by their low-gain posture instead of drifting onto their
+    joint limits (measured: 1.3 % of the steps with an arm joint at a limit; 70 % without the
+    arms' posture task)."""
+    pushes = [PushSpec("torso_2_link", np.array([150.0, 0.0, 0.0]), 0.1, 0.3),
+              PushSpec("torso_2_link", np.array([0.0, 150.0, 0.0]), 0.1, 1.5)]
+    m = run_stand(3.0, pushes)
+    assert not m["fell"]
+    assert m["joint_limits"]["fraction_at_limit"] < 0.1, m["joint_limits"]
 
 
 def test_cli_writes_log_metrics_plots_and_video(tmp_path):

@@ -4,8 +4,11 @@ gain, internal foot forces controlled, the arms free.
 Both soles are plane contacts. The main task is the CoM position; the pelvis and torso
 orientations and a leg/torso posture at low gain keep the shape; the §V-A internal-force
 task sets the foot moments to zero except about the foot-to-foot axis. The arms carry no
-task: the acceleration-energy objective only holds them against gravity, so a push moves
-them while the CoM returns — the compliance the paper describes.
+operational task: the acceleration-energy objective holds them against gravity and a push
+moves them while the CoM returns — the compliance the paper describes. A posture at low gain
+(the walking's) brings them back afterwards: without it nothing does, and after two 150 N
+pushes the arms had drifted onto their URDF limits, resting there for 67–73 % of a 7 s run
+(``joint_limits`` in metrics.json; 0.5 % with it, the same push recovery).
 """
 
 from __future__ import annotations
@@ -24,6 +27,7 @@ STAND_GAINS = {
     "pelvis": {"kp": 30.0, "weight": 1.0},
     "torso": {"kp": 30.0, "weight": 1.0},
     "posture": {"kp": 10.0, "weight": 0.05},
+    "arms": {"kp": 10.0, "weight": 0.1},
     "foot_moments": {"weight": 1e-4},
 }
 
@@ -76,7 +80,9 @@ class Stand(Behaviour):
                                           name="torso", kp=g["torso"]["kp"], weight=g["torso"]["weight"])
         self.posture = PostureTask(robot, q_ref, joints=leg_torso_joints(robot), kp=g["posture"]["kp"],
                                    weight=g["posture"]["weight"])
-        task_list = [self.com, self.pelvis, self.torso, self.posture]
+        arm_joints = [j for j in robot.actuated_joint_names if j not in leg_torso_joints(robot)]
+        self.arms = PostureTask(robot, q_ref, joints=arm_joints, name="arms", kp=g["arms"]["kp"], weight=g["arms"]["weight"])
+        task_list = [self.com, self.pelvis, self.torso, self.posture, self.arms]
         if internal_forces:
             task_list.append(FootMomentTask(self.left, self.right, weight=g["foot_moments"]["weight"]))
         contacts = [self.left, self.right]
@@ -85,7 +91,9 @@ class Stand(Behaviour):
         elif controller == "closed_form":
             for t in task_list:
                 t.hard = True
-            self.posture.priority = 1
+            # Talos's torso has no roll joint: pelvis and torso orientations as one hard task are
+            # singular (rank 8 of 9 rows with the CoM), so the torso goes with the postures
+            self.torso.priority = self.posture.priority = self.arms.priority = 1
             self.controller = wbc.ClosedFormController(robot, contacts, task_list)
         else:
             raise wbc.WbcError(f"unknown controller {controller!r}: 'qp' or 'closed_form'")
