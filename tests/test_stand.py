@@ -52,6 +52,9 @@ def test_the_closed_form_stands_and_takes_a_push():
     assert not m["fell"] and m["qp_failures"] == 0
     assert m["max_foot_slip_m"] < 1e-3 and m["max_foot_tilt_deg"] < 0.5
     assert m["com_max_excursion_m"] > 2e-3 and m["com_return_error_m"] < 0.01
+    # the null-space posture holds the arms (with a 10× larger posture damping they came to
+    # rest on their shoulder and elbow limits after the push)
+    assert m["joint_limits"]["fraction_at_limit"] < 0.05, m["joint_limits"]
 
 
 def test_the_arms_posture_keeps_the_arms_off_their_limits_after_pushes():

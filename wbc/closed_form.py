@@ -137,13 +137,16 @@ class ClosedFormController(Controller):
         Γ₀ of (34). Force tasks may be at either level.
     regularization : ε of W_ε (see the module docstring).
     clip : apply reaction-force control (35)–(40).
-    posture_damping : damping of the posture's least squares.
+    posture_damping : δ of the lower-priority tasks' damped least squares, (Y₀ᵀY₀ + λ W_ε) Γ₀ =
+        Y₀ᵀ(r₀ − Y₀τ) with λ = δ ‖Y₀‖²_F / rows (default 1e-4: with 1e-3 the standing robot's
+        arms, after a 100 N push, came to rest on their joint limits at 47 % of the steps; 0
+        with 1e-4, ``tests/test_stand.py``).
     """
 
     solver_name = "closed_form"
 
     def __init__(self, robot, contacts=(), tasks=(), *, regularization: float = DEFAULT_REGULARIZATION,
-                 clip: bool = True, max_clip_iterations: int = 12, posture_damping: float = 1e-3,
+                 clip: bool = True, max_clip_iterations: int = 12, posture_damping: float = 1e-4,
                  energy: str = "total"):
         super().__init__(robot, contacts, tasks)
         if energy not in ("total", "torque"):
