@@ -95,3 +95,18 @@ def test_update_skips_a_repeated_state_only(monkeypatch):
     robot.add_frame("probe_frame", "torso_2_link", (0.1, 0.0, 0.0))
     robot.update(q, v)
     assert len(calls) == 4 and robot.frame_placement("probe_frame") is not None
+
+
+def test_frame_id_remembers_names_and_still_names_unknown_ones():
+    """``frame_id`` answers from its per-name memory what Pinocchio's lookup answers, for every
+    frame (asked twice) and for a frame added afterwards; an unknown name still raises."""
+    robot = wbc.load_robot("talos")
+    for _ in range(2):
+        for f in robot.model.frames:
+            assert robot.frame_id(f.name) == robot.model.getFrameId(f.name)
+    fid = robot.add_frame("probe_after_lookups", "left_sole_link", translation=(0.0, 0.0, 0.1))
+    assert robot.frame_id("probe_after_lookups") == fid == robot.model.getFrameId("probe_after_lookups")
+    with pytest.raises(wbc.UnknownFrameError):
+        robot.frame_id("left_sol_link")
+    with pytest.raises(wbc.UnknownFrameError):
+        robot.frame_id(3.5)

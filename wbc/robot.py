@@ -115,6 +115,7 @@ class Robot:
         hands: dict[str, str] | None = None,
     ):
         self.model = model
+        self._frame_ids: dict[str, int] = {}  # name -> index, filled by frame_id (frames are only appended)
         self.name = name
         self.urdf_path = urdf_path
         self.package_dirs = tuple(package_dirs)
@@ -175,11 +176,19 @@ class Robot:
         return difflib.get_close_matches(name, list(self.model.names), n=5, cutoff=0.5)
 
     def frame_id(self, name: str) -> int:
-        """Frame index of ``name``, or :class:`UnknownFrameError` with near matches."""
+        """Frame index of ``name``, or :class:`UnknownFrameError` with near matches.
+
+        Remembered per name: Pinocchio's lookup compares the name with every frame's (≈ 7 µs
+        on Talos's 300 frames, and behaviours ask by name at every step); frames are only
+        ever appended to a model, so an index once found stays right."""
+        fid = self._frame_ids.get(name) if isinstance(name, str) else None
+        if fid is not None:
+            return fid
         if not isinstance(name, str) or not self.model.existFrame(name):
             names = [f.name for f in self.model.frames]
             raise UnknownFrameError(str(name), self.name, difflib.get_close_matches(str(name), names, n=5, cutoff=0.5))
-        return self.model.getFrameId(name)
+        fid = self._frame_ids[name] = self.model.getFrameId(name)
+        return fid
 
     def joint_velocity_index(self, joint_name: str) -> int:
         if not self.model.existJointName(joint_name):
