@@ -59,8 +59,8 @@ CONTROL_STEP_BOUND_US = {"median": 200.0, "p95": 300.0}
 WEIGHTS = {"com": 1.0, "torso": 1.0, "swing": 1.0, "hand": 1.0, "posture": 1e-2}
 CASES = ("double_support", "single_support", "double_support_hand")
 #: η of every benchmarked QP. The benchmark's problems are fixed definitions, not the library's
-#: defaults: this is the value docs/bench*.json were measured at (``QPController``'s default
-#: until it became 0.1), and the one at which ``double_support_cop`` keeps its CoP bounds active
+#: defaults (η = 0.1): this is the value docs/bench*.json were measured at, and the one at which
+#: ``double_support_cop`` keeps its CoP bounds active
 ENERGY_WEIGHT = 1e-3
 EXTRA_CASES = ("double_support_cop",)
 BACKENDS = ("proxsuite", "osqp", "daqp")

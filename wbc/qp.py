@@ -96,9 +96,9 @@ class QPController(Controller):
         back-ends of :mod:`wbc.solvers`) or any other ``qpsolvers`` name.
     energy : ``"total"`` (½ q̈ᵀAq̈ with the bias, default) or ``"torque"`` (the paper's (26)).
     energy_weight : η, the weight of the energy against the soft tasks (default 0.1, the
-        value every behaviour of :mod:`sims` is tuned at: with 1e-3 Talos's QP swings the free
-        arms as reaction wheels up to their torque limits and falls in single support; with 1
-        the tasks lag).
+        value the standing, walking, jumping and window behaviours are tuned at: with 1e-3
+        Talos's QP swings the free arms as reaction wheels up to their torque limits and falls
+        in single support; with 1 the tasks lag. The ladder keeps the 1e-3 it was designed at).
     regularization : ε (shared with the closed form, see the module docstring).
     torque_limits : (k,) |τ| bounds; default the URDF's; ``False`` disables.
     joint_limits, velocity_limits : bound q̈ so the joints stop before their position limits

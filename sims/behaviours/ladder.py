@@ -707,8 +707,7 @@ class Ladder(Behaviour):
         self.controller = _RecordingQP(robot, contacts, [self.com_task, self.pelvis_task, self.posture,
                                                          *self.force_tasks.values()],
                                        solver=solver,
-                                       # η: the value the climb was designed and validated at (the QP's
-                                       # default until it became 0.1; the climb was not re-tuned)
+                                       # η: the value the climb was designed and validated at
                                        energy_weight=ENERGY_WEIGHT,
                                        regularization=regularization,
                                        solver_options={"eps_abs": 1e-7} if solver == "proxsuite" else None,
