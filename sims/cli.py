@@ -38,6 +38,9 @@ def _common(p: argparse.ArgumentParser, duration: float) -> None:
     p.add_argument("--joint-limits", action=argparse.BooleanOptionalAction, default=None,
                    help="the QP's q̈ bounds that keep the joints inside their URDF limits "
                         "(QPController(joint_limits=...); default: the behaviour's own, on for window)")
+    p.add_argument("--warm-active-set", action=argparse.BooleanOptionalAction, default=None,
+                   help="the QP answers an active step with its last active set before calling the back-end "
+                        "(QPController(warm_active_set=...); default: the behaviour's own, off for ladder)")
     p.add_argument("--replay-timing", action=argparse.BooleanOptionalAction, default=None,
                    help="after the run, replay its control steps without the plant and report the controller's "
                         "time back to back (controller_time_replayed_us; default: on for walk)")
@@ -66,10 +69,13 @@ def make_behaviour(args):
     robot = wbc.load_robot(args.robot)
     name = "stand" if args.behaviour == "push-sweep" else args.behaviour
     beh = BEHAVIOURS[name].from_args(robot, args)
-    if getattr(args, "joint_limits", None) is not None:
-        if not hasattr(beh.controller, "joint_limits"):
-            raise wbc.WbcError(f"--joint-limits needs the QP controller ({type(beh.controller).__name__} has no q̈ bounds)")
-        beh.controller.joint_limits = bool(args.joint_limits)
+    for flag, attr in (("--joint-limits", "joint_limits"), ("--warm-active-set", "warm_active_set")):
+        value = getattr(args, attr, None)
+        if value is None:
+            continue
+        if not hasattr(beh.controller, attr):
+            raise wbc.WbcError(f"{flag} needs the QP controller ({type(beh.controller).__name__} has no {attr})")
+        setattr(beh.controller, attr, bool(value))
     return beh
 
 

@@ -124,3 +124,5 @@ def test_joint_limits_flag_sets_the_qp_bounds_or_names_the_controller_that_has_n
     assert make_behaviour(parse(["stand"])).controller.joint_limits is False  # the behaviour's own default
     assert main(["stand", "--controller", "closed_form", "--joint-limits", "--duration", "0.01", "--no-baseline", "--quiet"]) == 2
     assert "--joint-limits needs the QP controller" in capsys.readouterr().err
+    assert make_behaviour(parse(["stand", "--no-warm-active-set"])).controller.warm_active_set is False
+    assert make_behaviour(parse(["stand"])).controller.warm_active_set is True

@@ -51,7 +51,8 @@ those inequalities as equalities; accepted when every inequality holds and every
 has its sign, the exact KKT point again): between two steps 1 ms apart the active set rarely
 changes. Only when both fail does the back-end solve the level (``inactive_shortcut=False``
 always calls it). In the simulations' ``metrics.json`` (``qp_direct_fraction``, both direct
-answers): the 10-step walk 99 % of the steps (83 % with the inactive set alone).
+answers): the 10-step walk 99 % of the steps (83 % with the inactive set alone,
+``--no-warm-active-set``).
 
 Failures (each named in ``status.message``; the command is never NaN):
 

@@ -103,7 +103,7 @@ class Walk(Behaviour):
                  touchdown_n: float = 15.0, energy_weight: float = ENERGY_WEIGHT, landing_gain_ratio: float = 0.3, landing_depth: float = 0.01):
         super().__init__(robot)
         if controller != "qp":
-            raise wbc.WbcError("walking needs the QP controller (contact transitions and soft tasks)")
+            raise wbc.WbcError(f"{self.name} needs the QP controller (contact transitions and soft tasks)")
         d = WALK_DEFAULTS.get(robot.name, WALK_DEFAULTS["talos"])
         self.params = {
             "steps": steps, "step_length": d["step_length"] if step_length is None else step_length,
