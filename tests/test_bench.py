@@ -45,3 +45,25 @@ def test_cop_case_has_active_bounds_that_the_last_active_set_answers():
     assert statuses[0] == "PROXQP_SOLVED"
     assert statuses.count(ACTIVE_SET_STATUS) >= 15
     assert "SOLVED_NO_ACTIVE_INEQUALITY" not in statuses
+
+
+def test_walking_case_is_the_walking_task_set_on_the_qp_only(tmp_path):
+    """The extra case ``double_support_walking``: the walking controller's double-support tasks
+    (two of them force tasks), QP variants only; asking for the closed form names the case."""
+    import pytest
+
+    import wbc
+    from wbc.bench import build_case
+
+    out = tmp_path / "walking.json"
+    assert bench.main(["--steps", "10", "--warmup", "2", "--cases", "double_support_walking", "--backends", "proxsuite",
+                       "--json", str(out)]) == 0
+    res = json.loads(out.read_text())["cases"]["double_support_walking"]
+    assert set(res) == {"qp_proxsuite", "qp_proxsuite_backend"}  # no closed form, no hard variant
+    assert res["qp_proxsuite"]["ok_fraction"] == 1.0
+    robot = wbc.load_robot("talos")
+    ctrl, _ = build_case(robot, "double_support_walking", "qp")
+    assert [t.name for t in ctrl.tasks] == ["com", "pelvis", "torso", "head", "posture", "arms", "foot_moments", "foot_shear"]
+    assert ctrl.energy_weight == 0.1
+    with pytest.raises(wbc.WbcError, match="double_support_walking"):
+        build_case(robot, "double_support_walking", "closed_form")

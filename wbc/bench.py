@@ -10,6 +10,11 @@ Cases (Talos, n = 38, k = 32; plane contacts on the soles, μ = 0.7):
 - ``double_support_cop`` (not in the default run: ``--cases double_support_cop``): case (a)
   with the CoM reference 5 cm ahead of the CoM, so that the soles' CoP bounds are active at
   every step (the QP's steps with an active inequality: the last active set answers them).
+- ``double_support_walking`` (not in the default run; QP variants with soft tasks only): the
+  walking controller's double-support task set (:mod:`sims.behaviours.walk`'s kinds of task,
+  weights and η = 0.1): CoM, pelvis, torso and head orientation, leg/torso and arm postures,
+  the §V-A foot-moment and foot-shear force tasks. The walking issue's bound is on this
+  controller; timed here back to back beside case (a) in the same run.
 
 Controllers:
 
@@ -62,7 +67,9 @@ CASES = ("double_support", "single_support", "double_support_hand")
 #: defaults (η = 0.1): this is the value docs/bench*.json were measured at, and the one at which
 #: ``double_support_cop`` keeps its CoP bounds active
 ENERGY_WEIGHT = 1e-3
-EXTRA_CASES = ("double_support_cop",)
+EXTRA_CASES = ("double_support_cop", "double_support_walking")
+#: cases with soft QP tasks only (no closed form, no hard variant)
+SOFT_QP_CASES = ("double_support_walking",)
 BACKENDS = ("proxsuite", "osqp", "daqp")
 
 
@@ -122,6 +129,10 @@ def build_case(robot, case: str, controller: str, backend: str = "proxsuite", ha
     from contacts import foot_contact
     from tasks import ComTask, FrameOrientationTask, FramePoseTask, PostureTask
 
+    if case in SOFT_QP_CASES:
+        if controller != "qp" or hard:
+            raise wbc.WbcError(f"bench case {case!r} has soft QP tasks only (no closed form, no hard variant)")
+        return _walking_case(robot, backend, shortcut)
     left, right = foot_contact(robot, "left"), foot_contact(robot, "right")
     if case == "single_support":
         contacts = [left]
@@ -152,6 +163,27 @@ def build_case(robot, case: str, controller: str, backend: str = "proxsuite", ha
     else:
         ctrl = wbc.QPController(robot, contacts, tasks, solver=backend, inactive_shortcut=shortcut,
                                 energy_weight=ENERGY_WEIGHT)
+    return ctrl, q0
+
+
+def _walking_case(robot, backend: str, shortcut: bool):
+    """``double_support_walking``: the walking controller's double-support tasks, soft, η = 0.1."""
+    import wbc
+    from contacts import foot_contact
+    from tasks import ComTask, FootMomentTask, FootShearTask, FrameOrientationTask, PostureTask
+
+    q0 = robot.q_reference()
+    robot.update(q0, np.zeros(robot.nv))
+    left, right = foot_contact(robot, "left"), foot_contact(robot, "right")
+    tasks = [ComTask(robot.com.copy(), kp=50.0)]
+    for name, frame in (("pelvis", "base_link"), ("torso", "torso_2_link"), ("head", "head_2_link")):
+        tasks.append(FrameOrientationTask(frame, robot.frame_placement(frame).rotation, name=name, kp=20.0))
+    legs = [j for j in robot.actuated_joint_names if j.startswith(("leg", "torso", "head"))]
+    arms = [j for j in robot.actuated_joint_names if j not in legs]
+    tasks += [PostureTask(robot, q0, joints=legs, kp=10.0, weight=1e-2),
+              PostureTask(robot, q0, joints=arms, name="arms", kp=10.0, weight=0.1),
+              FootMomentTask(left, right, weight=1e-3), FootShearTask(left, right, weight=1e-3)]
+    ctrl = wbc.QPController(robot, [left, right], tasks, solver=backend, inactive_shortcut=shortcut, energy_weight=0.1)
     return ctrl, q0
 
 
@@ -239,9 +271,10 @@ def run(steps: int = 2000, warmup: int = 200, cases=CASES, backends=BACKENDS, ha
     for case in cases:
         res = {}
         # (key, controller, back-end, hard motion tasks, inactive-set shortcut)
-        variants = [("closed_form", "closed_form", None, False, True)]
+        soft_only = case in SOFT_QP_CASES
+        variants = [] if soft_only else [("closed_form", "closed_form", None, False, True)]
         variants += [(f"qp_{b}", "qp", b, False, True) for b in backends]
-        if hard_variant:
+        if hard_variant and not soft_only:
             variants += [(f"qp_{b}_hard", "qp", b, True, True) for b in backends]
         if backend_variant:
             variants += [(f"qp_{b}_backend", "qp", b, False, False) for b in backends]
@@ -263,7 +296,7 @@ def format_table(result: dict) -> str:
     lines.append(f"machine: {m['cpu']} ({m['cores']} cores), Python {m['python']}, "
                  + ", ".join(f"{k} {v}" for k, v in m["packages"].items() if v))
     cols = ["model_update", "matrices", "qp_setup", "qp_solver", "solve", "report"]
-    head = f"{'case':<20} {'controller':<21} {'median':>7} {'p95':>7} | " + " ".join(f"{c:>13}" for c in cols) + "  iters  ok  direct"
+    head = f"{'case':<22} {'controller':<21} {'median':>7} {'p95':>7} | " + " ".join(f"{c:>13}" for c in cols) + "  iters  ok  direct"
     lines.append("µs per step (whole compute: median, p95 | parts: median/p95)")
     lines.append(head)
     lines.append("-" * len(head))
@@ -273,7 +306,7 @@ def format_table(result: dict) -> str:
                 f"{(str(round(r['parts'][c]['median_us'])) + '/' + str(round(r['parts'][c]['p95_us']))) if c in r['parts'] else '-':>13}"
                 for c in cols)
             direct = f"{'-' if ctrl == 'closed_form' else format(r['direct_fraction'], '.0%'):>7}"
-            lines.append(f"{case:<20} {ctrl:<21} {r['median_us']:7.0f} {r['p95_us']:7.0f} | {parts} "
+            lines.append(f"{case:<22} {ctrl:<21} {r['median_us']:7.0f} {r['p95_us']:7.0f} | {parts} "
                          f"{r['median_iterations']:6.0f} {r['ok_fraction']:4.0%} {direct}")
     return "\n".join(lines)
 
