@@ -60,8 +60,8 @@ def test_the_closed_form_stands_and_takes_a_push():
 def test_the_arms_posture_keeps_the_arms_off_their_limits_after_pushes():
     """The QP's standing after two 150 N pushes, front then side: the arms, free of any
     operational task, are brought back by their low-gain posture instead of drifting onto their
-    joint limits (measured: 1.3 % of the steps with an arm joint at a limit; 70 % without the
-    arms' posture task)."""
+    joint limits (measured: 1.3 % of the steps with an arm joint at a limit; 70 % with
+    ``--no-arm-posture``, the README's command)."""
     pushes = [PushSpec("torso_2_link", np.array([150.0, 0.0, 0.0]), 0.1, 0.3),
               PushSpec("torso_2_link", np.array([0.0, 150.0, 0.0]), 0.1, 1.5)]
     m = run_stand(3.0, pushes)
@@ -126,3 +126,5 @@ def test_joint_limits_flag_sets_the_qp_bounds_or_names_the_controller_that_has_n
     assert "--joint-limits needs the QP controller" in capsys.readouterr().err
     assert make_behaviour(parse(["stand", "--no-warm-active-set"])).controller.warm_active_set is False
     assert make_behaviour(parse(["stand"])).controller.warm_active_set is True
+    assert "arms" in [t.name for t in make_behaviour(parse(["stand"])).controller.tasks]
+    assert "arms" not in [t.name for t in make_behaviour(parse(["stand", "--no-arm-posture"])).controller.tasks]

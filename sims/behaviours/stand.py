@@ -55,14 +55,16 @@ class Stand(Behaviour):
     def add_arguments(cls, parser) -> None:
         parser.add_argument("--mu", type=float, default=0.7, help="friction coefficient assumed by the controller")
         parser.add_argument("--no-internal-forces", action="store_true", help="drop the §V-A foot-moment task")
+        parser.add_argument("--no-arm-posture", action="store_true",
+                            help="drop the arms' low-gain posture (the arms then carry no task at all)")
 
     @classmethod
     def from_args(cls, robot, args):
         return cls(robot, controller=args.controller, solver=args.solver, mu=args.mu,
-                   internal_forces=not args.no_internal_forces)
+                   internal_forces=not args.no_internal_forces, arm_posture=not args.no_arm_posture)
 
     def __init__(self, robot, *, controller: str = "qp", solver: str = "proxsuite", mu: float = 0.7,
-                 internal_forces: bool = True):
+                 internal_forces: bool = True, arm_posture: bool = True):
         super().__init__(robot)
         self.mu = mu
         # f_min keeps both soles loaded (no lift-off) while the load shifts between them
@@ -82,7 +84,7 @@ class Stand(Behaviour):
                                    weight=g["posture"]["weight"])
         arm_joints = [j for j in robot.actuated_joint_names if j not in leg_torso_joints(robot)]
         self.arms = PostureTask(robot, q_ref, joints=arm_joints, name="arms", kp=g["arms"]["kp"], weight=g["arms"]["weight"])
-        task_list = [self.com, self.pelvis, self.torso, self.posture, self.arms]
+        task_list = [self.com, self.pelvis, self.torso, self.posture] + ([self.arms] if arm_posture else [])
         if internal_forces:
             task_list.append(FootMomentTask(self.left, self.right, weight=g["foot_moments"]["weight"]))
         contacts = [self.left, self.right]
