@@ -501,6 +501,7 @@ class Window(Walk):
         if not robot.model.existFrame(self.hand_frame):
             robot.add_frame(self.hand_frame, gripper, (0.0, 0.0, -tip))
         super().__init__(robot, steps=steps, step_length=step_length, **walk_kwargs)
+        self._com_start = self.pattern.com(0.0)  # the walk's CoM at its own t = 0 (the circles' origin)
         # ---- window geometry
         q0 = robot.q_reference("half_sitting")
         robot.update(q0, np.zeros(robot.nv))
@@ -662,7 +663,7 @@ class Window(Walk):
             a = r * phdd * (-s * t1 + c * t2) - r * phd**2 * (c * t1 + s * t2)
         if t >= self.t_walk:  # the circles' centre travels with the CoM reference
             tw = self._walk_clock(t)
-            c, c0 = self.pattern.com(tw), self.pattern.com(0.0)
+            c, c0 = self.pattern.com(tw), self._com_start
             p = p + (c.pos[0] - c0.pos[0]) * t1
             v = v + c.vel[0] * t1
             a = a + c.acc[0] * t1
