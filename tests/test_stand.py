@@ -13,8 +13,10 @@ from sims.cli import main
 from sims.runner import PushSpec, RunConfig, Runner
 
 
-def run_stand(duration, pushes=(), robot="talos", out=None, video=False, controller="qp"):
+def run_stand(duration, pushes=(), robot="talos", out=None, video=False, controller="qp", posture_damping=None):
     beh = Stand(wbc.load_robot(robot), controller=controller)
+    if posture_damping is not None:
+        beh.controller.posture_damping = posture_damping
     beh.pushes = list(pushes)
     return Runner(beh, RunConfig(duration=duration, pushes=list(pushes), out=out, quiet=True, video=video)).run()
 
@@ -47,14 +49,16 @@ def test_talos_absorbs_a_150N_push_without_lifting_a_foot(direction):
 def test_the_closed_form_stands_and_takes_a_push():
     """``--controller closed_form``: the paper's Γ^k with every task hard (the torso and the
     postures at priority 1, in the null space: Talos's pelvis and torso orientations together
-    are singular), 10 N·s on the torso."""
-    m = run_stand(2.0, [PushSpec("torso_2_link", np.array([100.0, 0.0, 0.0]), 0.1, 0.5)], controller="closed_form")
+    are singular), 10 N·s on the torso. With the lower-priority damping 10× larger than the
+    default the arms came to rest on their limits (measured: 44 % of the steps): checked too."""
+    push = [PushSpec("torso_2_link", np.array([100.0, 0.0, 0.0]), 0.1, 0.5)]
+    m = run_stand(2.0, push, controller="closed_form")
     assert not m["fell"] and m["qp_failures"] == 0
     assert m["max_foot_slip_m"] < 1e-3 and m["max_foot_tilt_deg"] < 0.5
     assert m["com_max_excursion_m"] > 2e-3 and m["com_return_error_m"] < 0.01
-    # the null-space posture holds the arms (with a 10× larger posture damping they came to
-    # rest on their shoulder and elbow limits after the push)
-    assert m["joint_limits"]["fraction_at_limit"] < 0.05, m["joint_limits"]
+    assert m["joint_limits"]["fraction_at_limit"] < 0.05, m["joint_limits"]  # the null-space posture holds the arms
+    damped = run_stand(2.0, push, controller="closed_form", posture_damping=1e-3)
+    assert damped["joint_limits"]["fraction_at_limit"] > 0.2, damped["joint_limits"]
 
 
 def test_the_arms_posture_keeps_the_arms_off_their_limits_after_pushes():

@@ -139,8 +139,8 @@ class ClosedFormController(Controller):
     clip : apply reaction-force control (35)–(40).
     posture_damping : δ of the lower-priority tasks' damped least squares, (Y₀ᵀY₀ + λ W_ε) Γ₀ =
         Y₀ᵀ(r₀ − Y₀τ) with λ = δ ‖Y₀‖²_F / rows (default 1e-4: with 1e-3 the standing robot's
-        arms, after a 100 N push, came to rest on their joint limits at 47 % of the steps; 0
-        with 1e-4, ``tests/test_stand.py``).
+        arms, after a 100 N push, came to rest on their joint limits at 44 % of the steps, none
+        with 1e-4; ``tests/test_stand.py`` checks both).
     """
 
     solver_name = "closed_form"

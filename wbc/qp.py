@@ -543,7 +543,7 @@ def position_limit_accelerations(q, v, q_min, q_max, h: float):
     at rest inside its limits, or one that was not pressing on the bound). The end-point
     bound over h, q(h) = q + q̇h + ½q̈h² ≤ q_max, i.e. k_d = 2/h, is the same spring with
     damping ratio 1/√2: its joint overshoots by up to e^{−π} ≈ 4 % of the distance at which
-    it started pressing (measured: 9–12 mrad from 0.3 rad, tests/test_qp.py)."""
+    it started pressing (9 mrad from 0.3 rad in the closed loop of tests/test_qp.py)."""
     kp = 2.0 / h**2
     kd = 2.0 * math.sqrt(kp)
     damp = kd * v

@@ -63,7 +63,7 @@ from contacts import foot_contact
 from tasks import ComTask, FootMomentTask, FrameOrientationTask, FramePoseTask, MotionTask, PostureTask
 
 from .base import LOADED_N, Behaviour, contact_segments
-from .stand import ENERGY_WEIGHT, PELVIS_FRAME, TORSO_FRAME, leg_torso_joints
+from .stand import ENERGY_WEIGHT, PELVIS_FRAME, TORSO_FRAME, arm_joints, leg_torso_joints
 from .walk import MIN_ACTIVATION, smoothstep
 
 GRAVITY = 9.81
@@ -266,8 +266,7 @@ class Jump(Behaviour):
         self.orientation_tasks = orient
         self.posture = PostureTask(robot, q0, joints=leg_torso_joints(robot), kp=g["posture"]["kp"],
                                    weight=g["posture"]["weight"])
-        arm_joints = [j for j in robot.actuated_joint_names if j not in leg_torso_joints(robot)]
-        self.arms = PostureTask(robot, q0, joints=arm_joints, name="arms", kp=g["arms"]["kp"], weight=g["arms"]["weight"])
+        self.arms = PostureTask(robot, q0, joints=arm_joints(robot), name="arms", kp=g["arms"]["kp"], weight=g["arms"]["weight"])
         self.moments = FootMomentTask(self.contacts["left"], self.contacts["right"], weight=g["foot_moments"]["weight"])
         # the moment task drops by itself while a sole is out of the controller (Controller._active_tasks)
         self.momentum = AngularMomentumTask(robot, kd=g["angular_momentum"]["kd"], weight=g["angular_momentum"]["weight"])

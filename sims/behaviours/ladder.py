@@ -562,8 +562,8 @@ class Ladder(Behaviour):
         parser.add_argument("--pace", type=float, default=1.0, help="scale every phase duration by this factor")
         # DAQP by default here (not ProxSuite): the climb is a closed loop that amplifies
         # round-off, and only DAQP gives the same digits in every process (see Ladder)
-        # --warm-active-set (common to every behaviour) stays off here unless asked for: the
-        # climb is sensitive to it (README)
+        # --warm-active-set (common to every behaviour, applied by sims.cli.make_behaviour)
+        # stays off here unless asked for: the climb is sensitive to it (README)
         parser.set_defaults(solver="daqp")
 
     @classmethod
@@ -571,8 +571,7 @@ class Ladder(Behaviour):
         return cls(robot, rungs=args.rungs, spacing=args.spacing, incline_deg=args.incline, rung_shape=args.rung_shape,
                    rung_radius=args.rung_radius, ladder_distance=args.ladder_distance, ladder_width=args.ladder_width,
                    rung_friction=args.rung_friction, mu=args.mu, grasp=args.grasp, hands_above=args.hands_above,
-                   pace=args.pace, controller=args.controller, solver=args.solver,
-                   warm_active_set=bool(args.warm_active_set))
+                   pace=args.pace, controller=args.controller, solver=args.solver)
 
     def __init__(self, robot, *, rungs: int = 4, spacing: float | None = None, incline_deg: float = 90.0,
                  rung_shape: str = "round", rung_radius: float | None = None, ladder_distance: float | None = None,

@@ -7,8 +7,9 @@ task sets the foot moments to zero except about the foot-to-foot axis. The arms 
 operational task: the acceleration-energy objective holds them against gravity and a push
 moves them while the CoM returns — the compliance the paper describes. A posture at low gain
 (the walking's) brings them back afterwards: without it nothing does, and after two 150 N
-pushes the arms had drifted onto their URDF limits, resting there for 67–73 % of a 7 s run
-(``joint_limits`` in metrics.json; 0.5 % with it, the same push recovery).
+pushes the arms had drifted onto their URDF limits, resting there for 67 % of a 7 s run
+(``--no-arm-posture``; ``joint_limits`` in metrics.json; 0.5 % with it, the same push
+recovery).
 """
 
 from __future__ import annotations
@@ -43,6 +44,12 @@ def leg_torso_joints(robot) -> list[str]:
     """Actuated joints that are not arm, hand or gripper joints."""
     skip = ("arm", "shoulder", "elbow", "wrist", "gripper", "hand")
     return [j for j in robot.actuated_joint_names if not any(s in j for s in skip)]
+
+
+def arm_joints(robot) -> list[str]:
+    """The actuated joints :func:`leg_torso_joints` leaves out: arms, hands and grippers."""
+    legs = set(leg_torso_joints(robot))
+    return [j for j in robot.actuated_joint_names if j not in legs]
 
 
 class Stand(Behaviour):
@@ -82,8 +89,7 @@ class Stand(Behaviour):
                                           name="torso", kp=g["torso"]["kp"], weight=g["torso"]["weight"])
         self.posture = PostureTask(robot, q_ref, joints=leg_torso_joints(robot), kp=g["posture"]["kp"],
                                    weight=g["posture"]["weight"])
-        arm_joints = [j for j in robot.actuated_joint_names if j not in leg_torso_joints(robot)]
-        self.arms = PostureTask(robot, q_ref, joints=arm_joints, name="arms", kp=g["arms"]["kp"], weight=g["arms"]["weight"])
+        self.arms = PostureTask(robot, q_ref, joints=arm_joints(robot), name="arms", kp=g["arms"]["kp"], weight=g["arms"]["weight"])
         task_list = [self.com, self.pelvis, self.torso, self.posture] + ([self.arms] if arm_posture else [])
         if internal_forces:
             task_list.append(FootMomentTask(self.left, self.right, weight=g["foot_moments"]["weight"]))

@@ -26,7 +26,7 @@ from tasks import ComTask, FootMomentTask, FootShearTask, FrameOrientationTask, 
 
 from ..gait import WalkingPattern, plan_footsteps
 from .base import Behaviour
-from .stand import ENERGY_WEIGHT, PELVIS_FRAME, TORSO_FRAME, leg_torso_joints
+from .stand import ENERGY_WEIGHT, PELVIS_FRAME, TORSO_FRAME, arm_joints, leg_torso_joints
 
 HEAD_FRAME = {"talos": "head_2_link", "g1": None}
 
@@ -149,8 +149,7 @@ class Walk(Behaviour):
         self.posture = PostureTask(robot, q0, joints=leg_torso_joints(robot), kp=g["posture"]["kp"], weight=g["posture"]["weight"])
         # the arms carry no operational task (§V-B); a low-gain posture only keeps them from
         # drifting over many steps, still compliant to a push
-        arm_joints = [j for j in robot.actuated_joint_names if j not in leg_torso_joints(robot)]
-        self.arms = PostureTask(robot, q0, joints=arm_joints, name="arms", kp=g["arms"]["kp"], weight=g["arms"]["weight"])
+        self.arms = PostureTask(robot, q0, joints=arm_joints(robot), name="arms", kp=g["arms"]["kp"], weight=g["arms"]["weight"])
         self.moments = FootMomentTask(self.contacts["left"], self.contacts["right"], weight=g["foot_moments"]["weight"])
         # the internal force left free by §V-A's moment condition (the squeeze along the
         # foot-to-foot axis) would otherwise go wherever the torque regulariser puts it, up
