@@ -59,11 +59,42 @@ def test_walking_case_is_the_walking_task_set_on_the_qp_only(tmp_path):
     assert bench.main(["--steps", "10", "--warmup", "2", "--cases", "double_support_walking", "--backends", "proxsuite",
                        "--json", str(out)]) == 0
     res = json.loads(out.read_text())["cases"]["double_support_walking"]
-    assert set(res) == {"qp_proxsuite", "qp_proxsuite_backend"}  # no closed form, no hard variant
-    assert res["qp_proxsuite"]["ok_fraction"] == 1.0
+    # no closed form, no hard variant; the same step written out by hand beside it
+    assert set(res) == {"qp_proxsuite", "inlined_floor", "qp_proxsuite_backend"}
+    assert res["qp_proxsuite"]["ok_fraction"] == 1.0 and res["inlined_floor"]["ok_fraction"] == 1.0
     robot = wbc.load_robot("talos")
     ctrl, _ = build_case(robot, "double_support_walking", "qp")
     assert [t.name for t in ctrl.tasks] == ["com", "pelvis", "torso", "head", "posture", "arms", "foot_moments", "foot_shear"]
     assert ctrl.energy_weight == 0.1
     with pytest.raises(wbc.WbcError, match="double_support_walking"):
         build_case(robot, "double_support_walking", "closed_form")
+
+
+def test_inlined_walking_step_is_the_walking_controller_written_out():
+    """``inlined_floor`` (wbc.bench_floor) times the same step as the walking case's controller:
+    the same τ, q̈ and f_c to round-off at every step of the benchmark's trajectory, where no
+    inequality is active (the floor's only case; it says so otherwise)."""
+    import numpy as np
+    import pytest
+
+    import wbc
+    from wbc.bench import build_case, trajectory
+    from wbc.bench_floor import InlinedWalkingStep
+
+    robot = wbc.load_robot("talos")
+    ctrl, q0 = build_case(robot, "double_support_walking", "qp")
+    floor = InlinedWalkingStep(ctrl)
+    for q, v in trajectory(robot, q0, 60):
+        a = floor.compute(q, v)
+        b = ctrl.compute(q, v)
+        assert a.status.ok and b.status.qp_status == "SOLVED_NO_ACTIVE_INEQUALITY"
+        scale = np.abs(b.tau).max()
+        np.testing.assert_allclose(a.tau, b.tau, rtol=0, atol=1e-9 * scale)
+        np.testing.assert_allclose(a.f_c, b.f_c, rtol=0, atol=1e-9 * np.abs(b.f_c).max())
+        np.testing.assert_allclose(a.qdd, b.qdd, rtol=0, atol=1e-9 * np.abs(b.qdd).max())
+    # a step with an active inequality is refused, not answered: a torque bound the optimum exceeds
+    floor.lim = np.full(robot.k, 1e-3)
+    assert not floor.compute(q, v).status.ok
+    ctrl_a, _ = build_case(robot, "double_support", "qp")
+    with pytest.raises(wbc.WbcError, match="double_support_walking task set"):
+        InlinedWalkingStep(ctrl_a)

@@ -14,7 +14,9 @@ Cases (Talos, n = 38, k = 32; plane contacts on the soles, μ = 0.7):
   walking controller's double-support task set (:mod:`sims.behaviours.walk`'s kinds of task,
   weights and η = 0.1): CoM, pelvis, torso and head orientation, leg/torso and arm postures,
   the §V-A foot-moment and foot-shear force tasks. The walking issue's bound is on this
-  controller; timed here back to back beside case (a) in the same run.
+  controller; timed here back to back beside case (a) in the same run. Its extra row
+  ``inlined_floor`` is the same step written out by hand (:mod:`wbc.bench_floor`: the same
+  torque, no abstraction left), what any pure-Python implementation costs at least.
 
 Controllers:
 
@@ -130,9 +132,14 @@ def build_case(robot, case: str, controller: str, backend: str = "proxsuite", ha
     from tasks import ComTask, FrameOrientationTask, FramePoseTask, PostureTask
 
     if case in SOFT_QP_CASES:
-        if controller != "qp" or hard:
+        if controller not in ("qp", "inlined") or hard:
             raise wbc.WbcError(f"bench case {case!r} has soft QP tasks only (no closed form, no hard variant)")
-        return _walking_case(robot, backend, shortcut)
+        ctrl, q0 = _walking_case(robot, backend, shortcut)
+        if controller == "inlined":
+            from .bench_floor import InlinedWalkingStep
+
+            ctrl = InlinedWalkingStep(ctrl)
+        return ctrl, q0
     left, right = foot_contact(robot, "left"), foot_contact(robot, "right")
     if case == "single_support":
         contacts = [left]
@@ -274,6 +281,8 @@ def run(steps: int = 2000, warmup: int = 200, cases=CASES, backends=BACKENDS, ha
         soft_only = case in SOFT_QP_CASES
         variants = [] if soft_only else [("closed_form", "closed_form", None, False, True)]
         variants += [(f"qp_{b}", "qp", b, False, True) for b in backends]
+        if soft_only:  # the same step written out by hand (wbc.bench_floor): pure Python's floor
+            variants.append(("inlined_floor", "inlined", None, False, True))
         if hard_variant and not soft_only:
             variants += [(f"qp_{b}_hard", "qp", b, True, True) for b in backends]
         if backend_variant:
