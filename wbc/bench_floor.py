@@ -30,6 +30,7 @@ from scipy.linalg.lapack import dpotrf as _dpotrf, dpotrs as _dpotrs, dtrtri as 
 from .exceptions import WbcError
 from .formulation import contact_inequalities
 from .result import ControlResult, ControlStatus
+from .robot import _symmetrize_from_upper
 
 #: the task names of the benchmark's ``double_support_walking`` case, in order
 WALKING_TASKS = ("com", "pelvis", "torso", "head", "posture", "arms", "foot_moments", "foot_shear")
@@ -84,9 +85,7 @@ class InlinedWalkingStep:
         pin.updateFramePlacements(model, data)
         com = pin.centerOfMass(model, data, pin.KinematicLevel.ACCELERATION, False)
         robot.q, robot._state_key = q, None  # the force tasks read robot.data; nothing else is cached
-        Ai = pin.computeMinverse(model, data, q)
-        Ai = np.triu(Ai)
-        Ai += np.triu(Ai, 1).T
+        Ai = _symmetrize_from_upper(pin.computeMinverse(model, data, q))
         nle = data.nle
         LOCAL, LWA = pin.LOCAL, pin.LOCAL_WORLD_ALIGNED
         fl, fr = self.fl, self.fr
