@@ -731,3 +731,37 @@ def test_last_active_set_answers_the_next_active_step(robot):
         assert_contacts_hold(contacts, second)
         assert np.linalg.norm(second.tau - off.tau) < 5e-5 * np.linalg.norm(off.tau)
         assert np.linalg.norm(second.qdd - off.qdd) < 1e-6 * max(1.0, np.linalg.norm(off.qdd))
+
+
+def test_diagnostics_are_evaluated_when_read_with_the_values_of_their_step(robot):
+    """``status.task_residuals`` and ``contact_margins`` are left to their first read (the step
+    ends at τ, q̈, f_c); read later they are the step's own values (those of the eager
+    ``wbc.result.report``), even after the caller changed the result's arrays in place and the
+    contacts' activation for the next step."""
+    from wbc.bench import build_case, trajectory
+    from wbc.formulation import build_problem
+    from wbc.result import ControlStatus, report
+
+    ctrl, q0 = build_case(robot, "double_support_walking", "qp")
+    for q, v in trajectory(robot, q0, 3):
+        res = ctrl.compute(q, v)
+    assert res.status._pending is not None  # nothing evaluated by compute itself
+    robot.update(q, v)
+    eager = report(res.tau.copy(), build_problem(robot, ctrl.contacts, ctrl._active_tasks()), ctrl.contacts, ControlStatus())
+    res.tau[:] = 0.0
+    res.f_c[:] = 0.0
+    ctrl.contacts[0].activation = 0.5
+    try:
+        lazy = res.status
+        assert lazy.task_residuals.keys() == eager.status.task_residuals.keys()
+        for name, val in eager.status.task_residuals.items():
+            assert lazy.task_residuals[name] == pytest.approx(val, rel=1e-9, abs=1e-12)
+        for name, m in eager.status.contact_margins.items():
+            assert lazy.contact_margins[name] == pytest.approx(m, rel=1e-9, abs=1e-9)
+        assert lazy._pending is None
+    finally:
+        ctrl.contacts[0].activation = 1.0
+    # assigning replaces, after the pending values were evaluated (never overwritten later)
+    res2 = ctrl.compute(q, v)
+    res2.status.task_residuals = {"mine": 1.0}
+    assert res2.status.task_residuals == {"mine": 1.0} and res2.status.contact_margins

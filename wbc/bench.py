@@ -40,8 +40,9 @@ p95 of the whole ``compute`` call (wall clock around it) and of its parts from
 ``status.timings_us``: ``model_update`` (Pinocchio: A, b + g, Jacobians, CoM, A⁻¹ is in
 ``matrices``), ``matrices`` (A⁻¹, contact dynamics (4)–(12), task rows, contact conditions),
 ``solve`` (closed form: (29)–(40); QP: ``qp_setup`` = energy, objective and constraint
-assembly, + ``qp_solver`` = the back-end's update and solve), ``report`` (q̈, f_c, residuals,
-margins). ``--repeat R`` runs each controller R times (fresh object each; the repetitions go
+assembly, + ``qp_solver`` = the back-end's update and solve), ``report`` (q̈ and f_c; the
+task residuals and contact margins are evaluated when first read, which the benchmark does not
+do, see :class:`~wbc.result.ControlStatus`). ``--repeat R`` runs each controller R times (fresh object each; the repetitions go
 round-robin over the controllers of a case) and keeps the run with the lowest median: on a
 shared machine the other runs measure the neighbours.
 """

@@ -19,6 +19,11 @@ class ControlStatus:
     ``task_residuals``: {task name: ‖J q̈ + J̇q̇ − f*‖ (or ‖G f − t‖)}. ``contact_margins``:
     {contact name: exact margins of Fig. 2 (see Contact.margins)}. ``clipped``: number of
     contact conditions the closed form's reaction-force control (35)–(40) set to their bound.
+
+    The controllers' step ends at τ, q̈ and f_c: ``task_residuals`` and ``contact_margins``
+    are evaluated when first read (:func:`fast_report`), from that step's problem and the
+    contacts' bounds as they were at the step, so their values do not depend on when they are
+    read, and a loop that never reads them (a robot's, the benchmark's) does not pay for them.
     """
 
     ok: bool = True
@@ -29,9 +34,54 @@ class ControlStatus:
     relaxed: bool = False
     iterations: int = 0
     clipped: int = 0
-    task_residuals: dict = field(default_factory=dict)
-    contact_margins: dict = field(default_factory=dict)
     timings_us: dict = field(default_factory=dict)
+    _residuals: dict = field(default_factory=dict, repr=False)
+    _margins: dict = field(default_factory=dict, repr=False)
+    _pending: tuple | None = field(default=None, repr=False, compare=False)
+
+    @property
+    def task_residuals(self) -> dict:
+        if self._pending is not None:
+            self._evaluate()
+        return self._residuals
+
+    @task_residuals.setter
+    def task_residuals(self, value: dict) -> None:
+        if self._pending is not None:
+            self._evaluate()
+        self._residuals = value
+
+    @property
+    def contact_margins(self) -> dict:
+        if self._pending is not None:
+            self._evaluate()
+        return self._margins
+
+    @contact_margins.setter
+    def contact_margins(self, value: dict) -> None:
+        if self._pending is not None:
+            self._evaluate()
+        self._margins = value
+
+    def _evaluate(self) -> None:
+        """The diagnostics :func:`fast_report` left pending (see there)."""
+        tau, prob, blocks = self._pending
+        self._pending = None
+        margins = self._margins
+        for c, blk, consts, bounds in blocks:
+            margins[c.name] = contact_margins(c, blk, consts, bounds) if consts is not None else bounds
+        res = self._residuals
+        tasks = prob.tasks
+        if len(tasks) > 1:  # every task's rows stacked in prob.Y_all (motion tasks first)
+            e = prob.Y_all @ tau
+            e -= prob.r_all
+            e *= e
+            for rows, v in zip(prob.row_order, np.add.reduceat(e, prob.row_offsets).tolist()):
+                res[rows.task.name] = math.sqrt(v)
+        else:
+            for rows in tasks:
+                e = rows.Y @ tau - rows.r
+                res[rows.task.name] = math.sqrt(float(e @ e))
 
     def min_contact_margin(self) -> float:
         vals = [v for m in self.contact_margins.values() for k, v in m.items() if k != "friction_use"]
@@ -67,11 +117,12 @@ def report(result_tau, prob, contacts, status: ControlStatus) -> ControlResult:
 _PLANE_COMPONENTS = ("Fx", "Fy", "Fz", "Mx", "My", "Mz")
 
 
-def contact_margins(c, f: np.ndarray, consts) -> dict:
+def contact_margins(c, f: np.ndarray, consts, bounds=None) -> dict:
     """``c.margins(f)`` (Contact.margins, exact conditions of Fig. 2) without its per-call
     conversion and shape check, on Python floats: the same formulas in the same order.
     ``consts``: (half length, half width, torsion coefficient) of the contact
-    (``Contact.margin_constants``)."""
+    (``Contact.margin_constants``); ``bounds``: its (activation, f_min, μ) as read earlier
+    (default: as they are now)."""
     hx, hy, mt = consts
     names = c.component_names
     if names == _PLANE_COMPONENTS:
@@ -82,9 +133,9 @@ def contact_margins(c, f: np.ndarray, consts) -> dict:
         fx, fy, fz = comp["Fx"], comp["Fy"], comp["Fz"]
     n = -fz
     ft = math.hypot(fx, fy)
-    a = c.activation
-    f_min = c.f_min if a == 1.0 else min(max(a, 0.0), 1.0) * c.f_min  # normal_bounds()[0]
-    mu = c.mu
+    a, f_min, mu = (c.activation, c.f_min, c.mu) if bounds is None else bounds
+    if a != 1.0:
+        f_min = min(max(a, 0.0), 1.0) * f_min  # normal_bounds()[0]
     out = {
         "normal": n - f_min,
         "friction": mu * n - ft,
@@ -105,31 +156,25 @@ def contact_margins(c, f: np.ndarray, consts) -> dict:
 
 
 def fast_report(tau, prob, contacts, status: ControlStatus, f=None) -> ControlResult:
-    """:func:`wbc.result.report` with one product per quantity: q̈, f_c (``f`` when the solve
-    already has it), the task residuals as ‖Y τ − r‖ (= ‖J q̈ + J̇q̇ − f*‖ or ‖G f − t‖, one
-    product for all the tasks' stacked rows) and the exact contact margins."""
+    """:func:`wbc.result.report` with one product per quantity: q̈ and f_c (``f`` when the solve
+    already has it) now; the task residuals as ‖Y τ − r‖ (= ‖J q̈ + J̇q̇ − f*‖ or ‖G f − t‖, one
+    product for all the tasks' stacked rows) and the exact contact margins when the status's
+    ``task_residuals`` or ``contact_margins`` is first read. Each contact's (activation, f_min,
+    μ) is read now (a contact with its own ``margins`` is evaluated now), so the values are
+    those of this step whenever they are read."""
     qdd = prob.MS @ tau + prob.cd.qdd0
     if f is None:
         f = prob.F_tau @ tau + prob.f0
     forces = {}
-    margins = status.contact_margins
+    blocks = []
+    # the pending diagnostics read copies: a caller may change the result's arrays in place
+    f_kept = f.copy()
     i = 0
     for c, k in zip(contacts, prob.margin_constants, strict=True):
         dim = c.dim
-        blk = f[i : i + dim]
-        forces[c.name] = blk
-        margins[c.name] = contact_margins(c, blk, k) if k is not None else c.margins(blk)
+        forces[c.name] = f[i : i + dim]
+        blk = f_kept[i : i + dim]
+        blocks.append((c, blk, k, (c.activation, c.f_min, c.mu) if k is not None else c.margins(blk)))
         i += dim
-    res = status.task_residuals
-    tasks = prob.tasks
-    if len(tasks) > 1:  # every task's rows stacked in prob.Y_all (motion tasks first)
-        e = prob.Y_all @ tau
-        e -= prob.r_all
-        e *= e
-        for rows, v in zip(prob.row_order, np.add.reduceat(e, prob.row_offsets).tolist()):
-            res[rows.task.name] = math.sqrt(v)
-    else:
-        for rows in tasks:
-            e = rows.Y @ tau - rows.r
-            res[rows.task.name] = math.sqrt(float(e @ e))
+    status._pending = (tau.copy(), prob, blocks)
     return ControlResult(tau, qdd, f, forces, status)
