@@ -170,6 +170,11 @@ class ForceTask(Task):
     def rows(self, robot, contacts) -> tuple[np.ndarray, np.ndarray]:
         raise NotImplementedError
 
+    def contacts_needed(self) -> tuple:
+        """The contacts whose forces the rows act on: the controller drops the task while one of
+        them is not active. Default: the task's ``contact``, ``left`` and ``right`` attributes."""
+        return tuple(getattr(self, a) for a in ("contact", "left", "right") if hasattr(self, a))
+
 
 def contact_offset(contacts, contact) -> int:
     """Index of ``contact``'s first component in the stacked f_c (by object or name)."""

@@ -35,6 +35,9 @@ class ContactForceTask(ForceTask):
     def set_target(self, targets: dict[str, float]) -> None:
         self.target = np.array([float(targets.get(c, t)) for c, t in zip(self.components, self.target)])
 
+    def contacts_needed(self) -> tuple:
+        return (self.contact,)
+
     def rows(self, robot, contacts):
         off = contact_offset(contacts, self.contact)
         G = np.zeros((self.dim, sum(c.dim for c in contacts)))
@@ -93,6 +96,9 @@ class FootMomentTask(ForceTask):
             r += 2
         return G, np.zeros(4)
 
+    def contacts_needed(self) -> tuple:
+        return (self.left, self.right)
+
     def __repr__(self):
         return f"FootMomentTask({self.left.name!r}, {self.right.name!r})"
 
@@ -135,6 +141,9 @@ class FootShearTask(ForceTask):
             row1[off], row1[off + 1], row1[off + 2] = coef * (ax * r00 + ay * r10), coef * (ax * r01 + ay * r11), coef * (ax * r02 + ay * r12)
             row2[off], row2[off + 1], row2[off + 2] = coef * (ax * r10 - ay * r00), coef * (ax * r11 - ay * r01), coef * (ax * r12 - ay * r02)
         return G, np.zeros(2)
+
+    def contacts_needed(self) -> tuple:
+        return (self.left, self.right)
 
     def __repr__(self):
         return f"FootShearTask({self.left.name!r}, {self.right.name!r})"

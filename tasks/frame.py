@@ -25,6 +25,10 @@ def _rotation(value) -> np.ndarray:
     return R
 
 
+#: per _FrameTask subclass: whether it keeps _FrameTask's own jacobian and drift
+_PLAIN: dict = {}
+
+
 class _FrameTask(MotionTask):
     _rows: slice = slice(0, 6)
 
@@ -51,12 +55,20 @@ class _FrameTask(MotionTask):
     def _jacobian_drift(self, robot):
         """(J, J̇q̇) with one Jacobian and one acceleration query (world-aligned), or None for a
         subclass with its own ``jacobian`` or ``drift`` (its own coordinate)."""
-        cls = type(self)
-        if cls.jacobian is not _FrameTask.jacobian or cls.drift is not _FrameTask.drift:
+        plain = _PLAIN.get(type(self))
+        if plain is None:
+            cls = type(self)
+            plain = _PLAIN[cls] = cls.jacobian is _FrameTask.jacobian and cls.drift is _FrameTask.drift
+        if not plain:
             return None
         fid = self._fid if self._fid is not None else self._frame(robot)
-        J = robot.frame_jacobian(fid, WORLD_ALIGNED)
-        a = robot.frame_drift(fid, WORLD_ALIGNED)
+        if robot.q is None:
+            robot._require_state()
+        # Robot.frame_jacobian / frame_drift's Pinocchio calls, without their checks (the
+        # frame id is this task's own): one Jacobian and one acceleration query per step
+        model, data = robot.model, robot.data
+        J = pin.getFrameJacobian(model, data, fid, WORLD_ALIGNED)
+        a = pin.getFrameClassicalAcceleration(model, data, fid, WORLD_ALIGNED).vector
         if self.dim != 6:
             J = J[self._rows]
             a = a[self._rows]
@@ -88,7 +100,9 @@ class _FrameTask(MotionTask):
         return self._ensure_target(robot).translation - robot.frame_placement(self._frame(robot)).translation
 
     def _rot_error(self, robot):
-        R = robot.frame_placement(self._frame(robot)).rotation
+        if robot.q is None:
+            robot._require_state()
+        R = robot.data.oMf[self._fid if self._fid is not None else self._frame(robot)].rotation
         return pin.log3(self._ensure_target(robot).rotation @ R.T)
 
 

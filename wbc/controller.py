@@ -63,12 +63,15 @@ class Controller:
 
     def _active_tasks(self):
         """Tasks whose contacts are all active (a force task on a removed contact drops)."""
-        names = {c.name for c in self.contacts}
+        names = None
         out = []
         for t in self.tasks:
             if t.is_force_task:
-                needed = [getattr(t, a).name for a in ("contact", "left", "right") if hasattr(t, a)]
-                if not all(n in names for n in needed):
+                if names is None:
+                    names = {c.name for c in self.contacts}
+                get = getattr(t, "contacts_needed", None)  # a force task not derived from ForceTask: its attributes
+                needed = get() if get is not None else [getattr(t, a) for a in ("contact", "left", "right") if hasattr(t, a)]
+                if not all(c.name in names for c in needed):
                     continue
             out.append(t)
         return out

@@ -53,20 +53,64 @@ class TorqueProblem:
     F_tau: np.ndarray  # J̄_cᵀ Sᵀ (m_c×k)
     f0: np.ndarray  # −μ_c − p_c
     SMnle: np.ndarray  # S M (b + g): the linear term of the total energy (M is symmetric)
-    tasks: list[TaskRows] = field(default_factory=list)
     C: np.ndarray | None = None  # contact conditions on f: C f ≤ d
     d: np.ndarray | None = None
     # the motion tasks' rows stacked in task order (their TaskRows.Y / .r are views of these)
     Y_motion: np.ndarray | None = None
     r_motion: np.ndarray | None = None
     # every task's rows stacked, motion tasks first (Y_motion is its top), then force tasks;
-    # row_order: the TaskRows in that order, row_offsets: the first row of each
+    # row_tasks: the tasks in that order, row_offsets / row_counts: the first row and the
+    # number of rows of each
     Y_all: np.ndarray | None = None
     r_all: np.ndarray | None = None
-    row_order: list = field(default_factory=list)
+    row_tasks: list = field(default_factory=list)
     row_offsets: list = field(default_factory=list)
+    row_counts: list = field(default_factory=list)
     # per contact, the constants of its exact margins (see _margin_constants)
     margin_constants: list = field(default_factory=list)
+    # what tasks / row_order are built from, when first read (see build_problem)
+    _terms: TaskTerms | None = None
+    _given: list = field(default_factory=list)
+    _tasks: list | None = None
+    _row_order: list | None = None
+
+    @property
+    def tasks(self) -> list[TaskRows]:
+        """Every task's :class:`TaskRows`, in the order the tasks were given (built on first read:
+        the QP's one-level step reads ``Y_all``, ``r_all`` and ``row_tasks`` only)."""
+        if self._tasks is None:
+            self._build_rows()
+        return self._tasks
+
+    @tasks.setter
+    def tasks(self, value: list) -> None:
+        self._tasks = list(value)
+
+    @property
+    def row_order(self) -> list[TaskRows]:
+        """The :class:`TaskRows` in the stacking order of ``Y_all`` (motion tasks, then force)."""
+        if self._row_order is None:
+            self._build_rows()
+        return self._row_order
+
+    def _build_rows(self) -> None:
+        tt = self._terms
+        if tt is None:
+            self._tasks, self._row_order = [], []
+            return
+        Y_all, r_all, fs_m = self.Y_all, self.r_all, tt.fs_m
+        rows_m, rows_f = [], []
+        for task, J, drift, i, m in zip(tt.mtasks, tt.Js, tt.drifts, tt.row_offsets, tt.row_counts):
+            rows_m.append(TaskRows(task, Y_all[i : i + m], r_all[i : i + m], J, drift, fs_m[i : i + m]))
+        nmt = len(tt.mtasks)
+        for task, (G, target), i, m in zip(tt.ftasks, tt.forces, tt.row_offsets[nmt:], tt.row_counts[nmt:]):
+            rows_f.append(TaskRows(task, Y_all[i : i + m], r_all[i : i + m], G=G, target=target))
+        self._row_order = rows_m + rows_f
+        if tt.ftasks:
+            it_m, it_f = iter(rows_m), iter(rows_f)
+            self._tasks = [next(it_f) if t.is_force_task else next(it_m) for t in self._given]
+        else:
+            self._tasks = rows_m
 
     def acceleration(self, tau):
         return self.MS @ tau + self.cd.qdd0
@@ -167,7 +211,9 @@ def build_problem(robot, contacts, tasks) -> TorqueProblem:
     identity, so its Y rows are M Sᵀ's exactly) and, below them, the force tasks' (G stacked,
     Y = G F_τ, r = t − G f₀). ``prob.Y_all``/``r_all`` hold both, motion rows first, with each
     task's first row in ``prob.row_offsets`` (in ``prob.row_order``: motion tasks, then force
-    tasks, each in the given order). The tasks' terms come from :func:`task_terms`."""
+    tasks, each in the given order; ``prob.row_tasks`` the tasks in that order). The
+    :class:`TaskRows` objects (``prob.tasks``, ``prob.row_order``) are built when first read.
+    The tasks' terms come from :func:`task_terms`."""
     cd = contact_dynamics(robot, contacts)
     act = getattr(robot, "actuated_index", robot.actuated_dofs)  # a slice when contiguous: views
     MS = cd.M[:, act]
@@ -189,20 +235,9 @@ def build_problem(robot, contacts, tasks) -> TorqueProblem:
         np.matmul(tt.G_f, F_tau, out=Y_all[n_m:])
         np.subtract(tt.t_f, tt.G_f @ f0, out=r_all[n_m:])
     prob.Y_all, prob.r_all = Y_all, r_all
-    rows_m, rows_f = [], []
-    fs_m = tt.fs_m
-    for task, J, drift, i, m in zip(tt.mtasks, tt.Js, tt.drifts, tt.row_offsets, tt.row_counts):
-        rows_m.append(TaskRows(task, Y_all[i : i + m], r_all[i : i + m], J, drift, fs_m[i : i + m]))
-    nmt = len(tt.mtasks)
-    for task, (G, target), i, m in zip(tt.ftasks, tt.forces, tt.row_offsets[nmt:], tt.row_counts[nmt:]):
-        rows_f.append(TaskRows(task, Y_all[i : i + m], r_all[i : i + m], G=G, target=target))
-    prob.row_offsets = tt.row_offsets
-    prob.row_order = rows_m + rows_f
-    if tt.ftasks:
-        it_m, it_f = iter(rows_m), iter(rows_f)
-        prob.tasks = [next(it_f) if t.is_force_task else next(it_m) for t in tasks]
-    else:
-        prob.tasks = rows_m
+    prob.row_tasks = tt.mtasks + tt.ftasks if tt.ftasks else tt.mtasks
+    prob.row_offsets, prob.row_counts = tt.row_offsets, tt.row_counts
+    prob._terms, prob._given = tt, tasks  # prob.tasks / row_order: built when first read
     if contacts:
         prob.C, prob.d = contact_inequalities(cd.contacts, prob.margin_constants)
     return prob

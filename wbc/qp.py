@@ -357,21 +357,26 @@ class QPController(Controller):
         return H, g
 
     def _rows(self, prob, rows_list, weight=None):
-        """(Y, r, w) of a list of TaskRows stacked (the problem's ``Y_all`` when the list is all
-        its tasks: the weights then follow ``row_order``), or (None, None, None)."""
+        """(Y, r, w) of a list of TaskRows stacked, or of ``prob.row_tasks`` itself (every task:
+        the problem's ``Y_all``, the weights in its row order), or (None, None, None)."""
         if not rows_list:
             return None, None, None
-        if rows_list is prob.tasks:
-            rows_list, Y, r = prob.row_order, prob.Y_all, prob.r_all  # all tasks: the stacked rows
-        elif len(rows_list) == 1:
-            Y, r = rows_list[0].Y, rows_list[0].r
-        else:
-            Y, r = np.concatenate([rows.Y for rows in rows_list]), np.concatenate([rows.r for rows in rows_list])
         eta = self.energy_weight
-        if weight is None:
-            key = (eta, *[(rows.task.weight, len(rows.r)) for rows in rows_list])
+        if rows_list is prob.row_tasks:  # every task, as tasks: the stacked rows
+            Y, r = prob.Y_all, prob.r_all
+            if weight is None:
+                key = (eta, *[(task.weight, m) for task, m in zip(rows_list, prob.row_counts)])
+            else:
+                key = (eta, *[(weight, m) for m in prob.row_counts])
         else:
-            key = (eta, *[(weight, len(rows.r)) for rows in rows_list])
+            if len(rows_list) == 1:
+                Y, r = rows_list[0].Y, rows_list[0].r
+            else:
+                Y, r = np.concatenate([rows.Y for rows in rows_list]), np.concatenate([rows.r for rows in rows_list])
+            if weight is None:
+                key = (eta, *[(rows.task.weight, len(rows.r)) for rows in rows_list])
+            else:
+                key = (eta, *[(weight, len(rows.r)) for rows in rows_list])
         w = self._wcache.get(key)
         if w is None:  # the weights relative to the energy's: the objective is divided by η
             w = np.concatenate([np.full(m, wt / eta) for wt, m in key[1:]])
@@ -396,11 +401,13 @@ class QPController(Controller):
         self._tau_b = tau_b
         lim = self.torque_limits
         lb, ub = (None, None) if lim is None else (-lim, lim)
-        tasks = prob.tasks
-        prios = {rows.task.priority for rows in tasks}
-        if len(prios) <= 1:
-            levels = [(next(iter(prios)) if prios else 0, tasks)]
+        row_tasks = prob.row_tasks
+        prios = {task.priority for task in row_tasks}
+        if len(prios) <= 1 and not any(task.hard for task in row_tasks):
+            # one level of soft tasks (the usual case): the stacked rows, no TaskRows needed
+            levels = [(next(iter(prios)) if prios else 0, row_tasks)]
         else:
+            tasks = prob.tasks
             levels = [(p, [rows for rows in tasks if rows.task.priority == p]) for p in sorted(prios)]
         lock_A = lock_b = None
         tau = None
@@ -408,7 +415,7 @@ class QPController(Controller):
         nolevel = np.zeros((0, k))
         nob = np.zeros(0)
         for li, (level, here) in enumerate(levels):
-            hard = [rows for rows in here if rows.task.hard]
+            hard = [rows for rows in here if rows.task.hard] if here is not row_tasks else []
             soft = [rows for rows in here if not rows.task.hard] if hard else here
             H, g = self._objective(H0, g0, *self._rows(prob, soft), tau_b)
             if hard or lock_A is not None:

@@ -71,17 +71,16 @@ class ControlStatus:
         for c, blk, consts, bounds in blocks:
             margins[c.name] = contact_margins(c, blk, consts, bounds) if consts is not None else bounds
         res = self._residuals
-        tasks = prob.tasks
+        tasks = prob.row_tasks
         if len(tasks) > 1:  # every task's rows stacked in prob.Y_all (motion tasks first)
             e = prob.Y_all @ tau
             e -= prob.r_all
             e *= e
-            for rows, v in zip(prob.row_order, np.add.reduceat(e, prob.row_offsets).tolist()):
-                res[rows.task.name] = math.sqrt(v)
-        else:
-            for rows in tasks:
-                e = rows.Y @ tau - rows.r
-                res[rows.task.name] = math.sqrt(float(e @ e))
+            for task, v in zip(tasks, np.add.reduceat(e, prob.row_offsets).tolist()):
+                res[task.name] = math.sqrt(v)
+        elif tasks:  # one task: its rows are all of Y_all
+            e = prob.Y_all @ tau - prob.r_all
+            res[tasks[0].name] = math.sqrt(float(e @ e))
 
     def min_contact_margin(self) -> float:
         vals = [v for m in self.contact_margins.values() for k, v in m.items() if k != "friction_use"]
