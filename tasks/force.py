@@ -74,18 +74,18 @@ class FootMomentTask(ForceTask):
         self.left, self.right = left_contact, right_contact
 
     def rows(self, robot, contacts):
-        # plain floats on 3-vectors and 3×3 rotations, G filled entry by entry: NumPy's
+        # plain floats on 3-vectors and 3×3 rotations (the soles' placements as the robot's
+        # per-state lists, shared with FootShearTask), G filled entry by entry: NumPy's
         # per-call cost dominates at this size
-        oMf = robot.data.oMf
-        pl, pr = oMf[self.left.frame_id(robot)], oMf[self.right.frame_id(robot)]
-        (lx, ly, lz), (rx, ry, rz) = pl.translation.tolist(), pr.translation.tolist()
+        (lx, ly, lz), Rl = robot.frame_pose_lists(self.left.frame_id(robot))
+        (rx, ry, rz), Rr = robot.frame_pose_lists(self.right.frame_id(robot))
         dx, dy, dz = lx - rx, ly - ry, lz - rz
         n = math.sqrt(dx * dx + dy * dy + dz * dz)
         dx, dy, dz = dx / n, dy / n, dz / n
         G = np.zeros((4, sum(c.dim for c in contacts)))
         r = 0
-        for contact, place in ((self.left, pl), (self.right, pr)):
-            (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = place.rotation.tolist()
+        for contact, R in ((self.left, Rl), (self.right, Rr)):
+            (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R
             # the foot-to-foot axis in this foot's frame, Rᵀ a
             a = (r00 * dx + r10 * dy + r20 * dz, r01 * dx + r11 * dy + r21 * dz, r02 * dx + r12 * dy + r22 * dz)
             off = contact_offset(contacts, contact) + 3
@@ -125,17 +125,16 @@ class FootShearTask(ForceTask):
 
     def rows(self, robot, contacts):
         G = np.zeros((2, sum(c.dim for c in contacts)))
-        oMf = robot.data.oMf
-        pl, pr = oMf[self.left.frame_id(robot)], oMf[self.right.frame_id(robot)]
-        (lx, ly, _), (rx, ry, _) = pl.translation.tolist(), pr.translation.tolist()
+        (lx, ly, _), Rl = robot.frame_pose_lists(self.left.frame_id(robot))
+        (rx, ry, _), Rr = robot.frame_pose_lists(self.right.frame_id(robot))
         ax, ay = lx - rx, ly - ry
         n = max(math.sqrt(ax * ax + ay * ay), 1e-9)
         ax, ay = ax / n, ay / n  # e₁ = (ax, ay, 0) along the axis, e₂ = (−ay, ax, 0) across it
         n_l, n_r = (max(float(x), 0.0) for x in self.loads)
         total = max(n_l + n_r, 1e-9)
         row1, row2 = G[0], G[1]
-        for contact, place, coef in ((self.left, pl, n_r / total), (self.right, pr, -n_l / total)):
-            (r00, r01, r02), (r10, r11, r12), _ = place.rotation.tolist()
+        for contact, R, coef in ((self.left, Rl, n_r / total), (self.right, Rr, -n_l / total)):
+            (r00, r01, r02), (r10, r11, r12), _ = R
             off = contact_offset(contacts, contact)
             # coef · eᵀ R [Fx Fy Fz] for e = e₁, e₂
             row1[off], row1[off + 1], row1[off + 2] = coef * (ax * r00 + ay * r10), coef * (ax * r01 + ay * r11), coef * (ax * r02 + ay * r12)

@@ -110,3 +110,27 @@ def test_frame_id_remembers_names_and_still_names_unknown_ones():
         robot.frame_id("left_sol_link")
     with pytest.raises(wbc.UnknownFrameError):
         robot.frame_id(3.5)
+
+
+def test_frame_pose_lists_are_the_placement_of_the_current_state():
+    """``frame_pose_lists`` (the force tasks' shared plain-float placements) equal Pinocchio's
+    placement at the current state, and a new state (or a new frame) recomputes them."""
+    import numpy as np
+
+    import wbc
+
+    robot = wbc.load_robot("talos")
+    q = robot.q_reference()
+    robot.update(q, np.zeros(robot.nv))
+    fid = robot.frame_id("left_sole_link")
+    t, R = robot.frame_pose_lists("left_sole_link")
+    M = robot.data.oMf[fid]
+    assert t == M.translation.tolist() and R == M.rotation.tolist()
+    assert robot.frame_pose_lists(fid) is robot.frame_pose_lists("left_sole_link")  # once per state
+    q2 = q.copy()
+    q2[0] += 0.1
+    robot.update(q2, np.zeros(robot.nv))
+    t2, _ = robot.frame_pose_lists(fid)
+    assert abs(t2[0] - t[0] - 0.1) < 1e-12  # the base moved 10 cm along x
+    with pytest.raises(wbc.WbcError, match="update"):
+        wbc.load_robot("talos").frame_pose_lists(fid)

@@ -84,7 +84,8 @@ class InlinedWalkingStep:
         pin.computeAllTerms(model, data, q, v)
         pin.updateFramePlacements(model, data)
         com = pin.centerOfMass(model, data, pin.KinematicLevel.ACCELERATION, False)
-        robot.q, robot._state_key = q, None  # the force tasks read robot.data; nothing else is cached
+        # the force tasks read robot.data through the robot's per-state cache: a new state
+        robot.q, robot._state_key, robot._pose_lists = q, None, {}
         Ai = _symmetrize_from_upper(pin.computeMinverse(model, data, q))
         nle = data.nle
         LOCAL, LWA = pin.LOCAL, pin.LOCAL_WORLD_ALIGNED

@@ -136,6 +136,7 @@ class Robot:
         self._Ainv = None
         self._A = None
         self._b = None
+        self._pose_lists: dict = {}
         self._state_key = None
 
     # ----------------------------------------------------------------- description
@@ -207,6 +208,7 @@ class Robot:
         frame = pin.Frame(name, pframe.parentJoint, pid, placement, pin.FrameType.OP_FRAME)
         fid = self.model.addFrame(frame, False)
         self.data = self.model.createData()
+        self._pose_lists = {}
         self._state_key = None  # the new data holds no state
         return fid
 
@@ -234,7 +236,8 @@ class Robot:
         q = _state_vector("q", q, self.nq)
         v = _state_vector("v", v, self.nv)
         if self.floating_base:
-            nquat = math.sqrt(q[3] * q[3] + q[4] * q[4] + q[5] * q[5] + q[6] * q[6])
+            x, y, z, w = q[3:7].tolist()
+            nquat = math.sqrt(x * x + y * y + z * z + w * w)
             if abs(nquat - 1.0) > 1e-3:
                 raise WbcError(f"q[3:7] must be a unit quaternion (x, y, z, w), got norm {nquat:.6f}")
         key = q.tobytes() + v.tobytes()
@@ -259,6 +262,7 @@ class Robot:
         self._Ainv = None
         self._A = None
         self._b = None
+        self._pose_lists = {}
         self._state_key = key
 
     @property
@@ -295,6 +299,18 @@ class Robot:
         self._require_state()
         fid = frame if isinstance(frame, int) else self.frame_id(frame)
         return self.data.oMf[fid]
+
+    def frame_pose_lists(self, frame: str | int) -> tuple[list, list]:
+        """(translation, rotation rows) of a frame's placement as Python floats, read once per
+        state: tasks that work on plain floats (the feet's force tasks, which read the same two
+        soles) share them."""
+        fid = frame if isinstance(frame, int) else self.frame_id(frame)
+        got = self._pose_lists.get(fid)
+        if got is None:
+            self._require_state()
+            M = self.data.oMf[fid]
+            got = self._pose_lists[fid] = (M.translation.tolist(), M.rotation.tolist())
+        return got
 
     def frame_jacobian(self, frame: str | int, reference=LOCAL) -> np.ndarray:
         """6×n frame Jacobian [linear; angular] in ``reference`` (LOCAL or LOCAL_WORLD_ALIGNED)."""
