@@ -180,7 +180,12 @@ def task_terms(robot, contacts, tasks) -> TaskTerms:
         else:
             cat = np.concatenate
             J_m, d_m = cat(Js), cat(drifts)
-            kp, kd, e, vref, fs_m = cat(kps), cat(kds), cat(errs), cat(vrefs), cat(arefs)
+            # the five per-row vectors in one concatenation (NumPy's per-call cost dominates
+            # at this size), then views of it: f* is built in place in the last, a new array
+            n = len(d_m)
+            terms = cat(kps + kds + errs + vrefs + arefs)
+            kp, kd, e, vref = terms[:n], terms[n : 2 * n], terms[2 * n : 3 * n], terms[3 * n : 4 * n]
+            fs_m = terms[4 * n :]
         # f* = ẍ_ref + K_d (ẋ_ref − J q̇) + K_p e, eq. (21), for every motion task's rows at once
         # (the same operations in the same order as MotionTask.desired_acceleration)
         xd = J_m @ robot.v
