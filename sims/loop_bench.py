@@ -23,11 +23,12 @@ from __future__ import annotations
 
 import argparse
 import gc
-import json
 import sys
 import time
 
 import numpy as np
+
+from wbc.bench import write_json
 
 CONTROLLERS = (("double_support", "qp"), ("double_support_walking", "qp"), ("double_support_walking", "inlined"))
 RESET_EVERY = 500
@@ -107,9 +108,7 @@ def main(argv=None) -> int:
     result = run(args.steps, args.warmup, args.repeat)
     print(format_table(result))
     if args.json:
-        with open(args.json, "w") as f:
-            json.dump(result, f, indent=1)
-        print(f"wrote {args.json}")
+        write_json(args.json, result)
     return 0
 
 

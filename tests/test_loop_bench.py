@@ -9,7 +9,7 @@ from sims import loop_bench
 
 
 def test_loop_bench_times_each_controller_back_to_back_and_after_a_plant_step(tmp_path, capsys):
-    out = tmp_path / "loop.json"
+    out = tmp_path / "new_folder" / "loop.json"  # the folder is created
     assert loop_bench.main(["--steps", "12", "--warmup", "3", "--repeat", "1", "--json", str(out)]) == 0
     result = json.loads(out.read_text())
     assert set(result["controllers"]) == {"double_support/qp_proxsuite", "double_support_walking/qp_proxsuite",

@@ -361,12 +361,16 @@ def main(argv=None) -> int:
     result = run(args.steps, args.warmup, cases, backends, not args.no_hard, args.repeat, not args.no_backend)
     print(format_table(result))
     if args.json:
-        d = os.path.dirname(os.path.abspath(args.json))
-        os.makedirs(d, exist_ok=True)
-        with open(args.json, "w") as f:
-            json.dump(result, f, indent=1)
-        print(f"wrote {args.json}")
+        write_json(args.json, result)
     return 0
+
+
+def write_json(path: str, result: dict) -> None:
+    """Write a benchmark's result to ``path`` (its folder created) and say so."""
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    with open(path, "w") as f:
+        json.dump(result, f, indent=1)
+    print(f"wrote {path}")
 
 
 if __name__ == "__main__":
