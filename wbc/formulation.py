@@ -242,7 +242,9 @@ def build_problem(robot, contacts, tasks) -> TorqueProblem:
     prob.Y_all, prob.r_all = Y_all, r_all
     prob.row_tasks = tt.mtasks + tt.ftasks if tt.ftasks else tt.mtasks
     prob.row_offsets, prob.row_counts = tt.row_offsets, tt.row_counts
-    prob._terms, prob._given = tt, tasks  # prob.tasks / row_order: built when first read
+    # prob.tasks / row_order: built when first read (from a copy of the given order, which only
+    # matters with force tasks: a caller may change its list meanwhile)
+    prob._terms, prob._given = tt, (list(tasks) if tt.ftasks else [])
     if contacts:
         prob.C, prob.d = contact_inequalities(cd.contacts, prob.margin_constants)
     return prob
