@@ -133,6 +133,9 @@ class RunLog:
     def __contains__(self, key):
         return key in self.data
 
+    def keys(self):
+        return self.data.keys()
+
     def save(self, path) -> None:
         np.savez_compressed(path, **self.data)
 

@@ -124,3 +124,22 @@ def test_talos_walks_through_a_60N_side_push():
     assert not m["fell"]
     assert m["steps"] == 4
     assert m["max_foot_slip_m"] < 0.01
+
+
+def test_replayed_time_is_split_by_kind_of_step():
+    """``controller_time_replayed_by_step_us``: the replayed times of the steps with one and two
+    active contacts, during a ramp and solved by the back-end, on a synthetic log."""
+    import numpy as np
+
+    from sims.behaviours.base import replayed_time_by_step
+
+    rep = np.array([100.0, 110.0, 200.0, 210.0, 220.0, 400.0])
+    log = {"ctrl_replay_us": rep,
+           "left_foot/active": np.array([1, 1, 1, 1, 1, 1]), "left_foot/activation": np.array([1, 1, 1, 1, 1, 1.0]),
+           "right_foot/active": np.array([0, 0, 1, 1, 1, 1]), "right_foot/activation": np.array([0, 0, 0.5, 1, 1, 1.0]),
+           "qp_direct": np.array([1, 1, 1, 1, 1, 0])}
+    m = replayed_time_by_step(log)
+    assert m["contacts"]["1"] == {"steps": 2, "median": 105.0, "p95": float(np.percentile([100.0, 110.0], 95))}
+    assert m["contacts"]["2"]["steps"] == 4 and m["contacts"]["2"]["median"] == 215.0
+    assert m["ramp"] == {"steps": 1, "median": 200.0, "p95": 200.0}
+    assert m["backend"]["steps"] == 1 and m["backend"]["median"] == 400.0

@@ -225,4 +225,32 @@ def _replayed_time(log) -> dict:
         return {}
     rep = log["ctrl_replay_us"]
     return {"controller_time_replayed_us": {"median": float(np.median(rep)), "p95": float(np.percentile(rep, 95))},
-            "controller_time_replayed_within_bound": _within_bound(rep)}
+            "controller_time_replayed_within_bound": _within_bound(rep),
+            "controller_time_replayed_by_step_us": replayed_time_by_step(log)}
+
+
+def replayed_time_by_step(log) -> dict:
+    """The replayed controller time split by kind of step: by the number of active tracked
+    contacts (``contacts``: "1", "2", ...), the steps during a contact ramp (a tracked contact's
+    activation strictly between 0 and 1), and the steps the back-end solved (``backend``: no
+    direct answer, see ``qp_direct_fraction``); each {steps, median, p95} in µs. Where a walk's
+    median and p95 come from (its double-support steps carry the force tasks and most active
+    contact bounds)."""
+    rep = np.asarray(log["ctrl_replay_us"], dtype=float)
+    keys = [k[: -len("/active")] for k in log.keys() if k.endswith("/active")]
+    n_active = np.zeros(len(rep), dtype=int)
+    ramp = np.zeros(len(rep), dtype=bool)
+    for k in keys:
+        n_active += np.asarray(log[k + "/active"], dtype=bool)
+        a = np.asarray(log[k + "/activation"], dtype=float)
+        ramp |= (a > 0.0) & (a < 1.0)
+
+    def stats(mask):
+        x = rep[mask]
+        return {"steps": int(mask.sum()), "median": float(np.median(x)) if x.size else None,
+                "p95": float(np.percentile(x, 95)) if x.size else None}
+
+    out = {"contacts": {str(n): stats(n_active == n) for n in sorted(set(n_active.tolist()))}, "ramp": stats(ramp)}
+    if "qp_direct" in log:
+        out["backend"] = stats(~np.asarray(log["qp_direct"], dtype=bool))
+    return out
