@@ -67,8 +67,8 @@ def _equality_step(U, g, E, e):
     V, info = _dpotrf(S, lower=0, clean=1, overwrite_a=1)
     if info != 0:
         return None
-    piv = V.diagonal()
-    if piv.min() <= 1e-12 * piv.max():
+    piv = V.diagonal().tolist()  # the factor's diagonal: a few floats, compared in Python
+    if min(piv) <= 1e-12 * max(piv):
         return None
     lam = _dpotrs(V, e - E @ x, lower=0)[0]
     x += Ui @ (lam @ B)
@@ -212,9 +212,10 @@ def active_set_solution(H, g, A, b, C, u, lb, ub, l, active: ActiveSet) -> QPSol
     x, lam = step
     # multiplier signs (ν = −λ): ν ≥ 0 on upper rows and x ≤ ub, ν ≤ 0 on lower rows and lb ≤ x
     i = A.shape[0]
-    for idx, sign in ((up, 1.0), (lo, -1.0), (bu, 1.0), (bl, -1.0)):
+    for idx, upper_side in ((up, True), (lo, False), (bu, True), (bl, False)):
         if idx:
-            if (sign * lam[i : i + len(idx)]).max() > 0.0:
+            part = lam[i : i + len(idx)]
+            if (part.max() > 0.0) if upper_side else (part.min() < 0.0):
                 return None
             i += len(idx)
     # every inequality (the active ones hold with equality by construction; NaN fails)
