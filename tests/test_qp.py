@@ -765,3 +765,19 @@ def test_diagnostics_are_evaluated_when_read_with_the_values_of_their_step(robot
     res2 = ctrl.compute(q, v)
     res2.status.task_residuals = {"mine": 1.0}
     assert res2.status.task_residuals == {"mine": 1.0} and res2.status.contact_margins
+
+
+def test_a_status_with_pending_diagnostics_equals_its_evaluated_copy(robot):
+    """Equality compares the diagnostics' values, evaluated first (not the pending state)."""
+    import copy
+
+    from wbc.bench import build_case
+
+    ctrl, q0 = build_case(robot, "double_support_walking", "qp")
+    st = ctrl.compute(q0, np.zeros(robot.nv)).status
+    other = copy.deepcopy(st)
+    other.task_residuals  # evaluated; st is still pending
+    assert st._pending is not None and other._pending is None
+    assert st == other
+    other.task_residuals["com"] += 1.0
+    assert st != other

@@ -9,7 +9,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 
-@dataclass
+@dataclass(eq=False)
 class ControlStatus:
     """Outcome of one step.
 
@@ -81,6 +81,16 @@ class ControlStatus:
         elif tasks:  # one task: its rows are all of Y_all
             e = prob.Y_all @ tau - prob.r_all
             res[tasks[0].name] = math.sqrt(float(e @ e))
+
+    def __eq__(self, other):
+        """Field by field, the diagnostics evaluated (a pending status equals the evaluated one)."""
+        if not isinstance(other, ControlStatus):
+            return NotImplemented
+        return self._compared() == other._compared()
+
+    def _compared(self) -> tuple:
+        return (self.ok, self.solver, self.qp_status, self.message, self.fallback, self.relaxed, self.iterations,
+                self.clipped, self.task_residuals, self.contact_margins, self.timings_us)
 
     def min_contact_margin(self) -> float:
         vals = [v for m in self.contact_margins.values() for k, v in m.items() if k != "friction_use"]
