@@ -31,7 +31,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import pinocchio as pin
 
 from wbc.exceptions import ContactConditionError, DimensionError
 from wbc.formulation import stack_inequalities  # noqa: F401  (re-exported: generic over contacts)
@@ -107,20 +106,13 @@ class Contact:
         return self._frame_id
 
     def jacobian(self, robot) -> np.ndarray:
-        """J_c of eq. (3) for this contact: rows of the frame's LOCAL 6×n Jacobian
-        (``robot.frame_jacobian``'s Pinocchio call, made here: twice a step per contact)."""
-        if robot.q is None:
-            robot._require_state()
-        fid = self._frame_id if self._frame_id is not None else self.frame_id(robot)
-        J = pin.getFrameJacobian(robot.model, robot.data, fid, pin.LOCAL)
+        """J_c of eq. (3) for this contact: rows of the frame's LOCAL 6×n Jacobian."""
+        J = robot.frame_jacobian(self._frame_id if self._frame_id is not None else self.frame_id(robot))
         return J[self._row_index] if self.dim < 6 else J
 
     def drift(self, robot) -> np.ndarray:
         """J̇_c q̇: the frame's classical acceleration at q̈ = 0, in the contact frame."""
-        if robot.q is None:
-            robot._require_state()
-        fid = self._frame_id if self._frame_id is not None else self.frame_id(robot)
-        a = pin.getFrameClassicalAcceleration(robot.model, robot.data, fid, pin.LOCAL).vector
+        a = robot.frame_drift(self._frame_id if self._frame_id is not None else self.frame_id(robot))
         return a[self._row_index] if self.dim < 6 else a
 
     # ------------------------------------------------------------- conditions

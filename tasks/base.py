@@ -21,6 +21,7 @@ import math
 
 import numpy as np
 
+from wbc.controller import contacts_named_by
 from wbc.exceptions import DimensionError, NonFiniteError, WbcError
 
 
@@ -173,7 +174,7 @@ class ForceTask(Task):
     def contacts_needed(self) -> tuple:
         """The contacts whose forces the rows act on: the controller drops the task while one of
         them is not active. Default: the task's ``contact``, ``left`` and ``right`` attributes."""
-        return tuple(getattr(self, a) for a in ("contact", "left", "right") if hasattr(self, a))
+        return contacts_named_by(self)
 
 
 def contact_offset(contacts, contact) -> int:

@@ -62,13 +62,8 @@ class _FrameTask(MotionTask):
         if not plain:
             return None
         fid = self._fid if self._fid is not None else self._frame(robot)
-        if robot.q is None:
-            robot._require_state()
-        # Robot.frame_jacobian / frame_drift's Pinocchio calls, without their checks (the
-        # frame id is this task's own): one Jacobian and one acceleration query per step
-        model, data = robot.model, robot.data
-        J = pin.getFrameJacobian(model, data, fid, WORLD_ALIGNED)
-        a = pin.getFrameClassicalAcceleration(model, data, fid, WORLD_ALIGNED).vector
+        J = robot.frame_jacobian(fid, WORLD_ALIGNED)
+        a = robot.frame_drift(fid, WORLD_ALIGNED)
         if self.dim != 6:
             J = J[self._rows]
             a = a[self._rows]
@@ -100,9 +95,7 @@ class _FrameTask(MotionTask):
         return self._ensure_target(robot).translation - robot.frame_placement(self._frame(robot)).translation
 
     def _rot_error(self, robot):
-        if robot.q is None:
-            robot._require_state()
-        R = robot.data.oMf[self._fid if self._fid is not None else self._frame(robot)].rotation
+        R = robot.frame_placement(self._fid if self._fid is not None else self._frame(robot)).rotation
         return pin.log3(self._ensure_target(robot).rotation @ R.T)
 
 

@@ -9,6 +9,12 @@ from .exceptions import WbcError
 from .formulation import build_problem
 
 
+def contacts_named_by(task) -> tuple:
+    """A force task's ``contact``, ``left`` and ``right`` attributes: the contacts its rows act on
+    unless it says otherwise (``ForceTask.contacts_needed``)."""
+    return tuple(getattr(task, a) for a in ("contact", "left", "right") if hasattr(task, a))
+
+
 class Controller:
     """Base of :class:`ClosedFormController` and :class:`QPController`.
 
@@ -69,8 +75,8 @@ class Controller:
             if t.is_force_task:
                 if names is None:
                     names = {c.name for c in self.contacts}
-                get = getattr(t, "contacts_needed", None)  # a force task not derived from ForceTask: its attributes
-                needed = get() if get is not None else [getattr(t, a) for a in ("contact", "left", "right") if hasattr(t, a)]
+                get = getattr(t, "contacts_needed", None)  # None: a force task not derived from ForceTask
+                needed = get() if get is not None else contacts_named_by(t)
                 if not all(c.name in names for c in needed):
                     continue
             out.append(t)

@@ -361,22 +361,19 @@ class QPController(Controller):
         the problem's ``Y_all``, the weights in its row order), or (None, None, None)."""
         if not rows_list:
             return None, None, None
-        eta = self.energy_weight
         if rows_list is prob.row_tasks:  # every task, as tasks: the stacked rows
-            Y, r = prob.Y_all, prob.r_all
-            if weight is None:
-                key = (eta, *[(task.weight, m) for task, m in zip(rows_list, prob.row_counts)])
-            else:
-                key = (eta, *[(weight, m) for m in prob.row_counts])
+            Y, r, tasks, counts = prob.Y_all, prob.r_all, rows_list, prob.row_counts
         else:
             if len(rows_list) == 1:
                 Y, r = rows_list[0].Y, rows_list[0].r
             else:
                 Y, r = np.concatenate([rows.Y for rows in rows_list]), np.concatenate([rows.r for rows in rows_list])
-            if weight is None:
-                key = (eta, *[(rows.task.weight, len(rows.r)) for rows in rows_list])
-            else:
-                key = (eta, *[(weight, len(rows.r)) for rows in rows_list])
+            tasks, counts = [rows.task for rows in rows_list], [len(rows.r) for rows in rows_list]
+        eta = self.energy_weight
+        if weight is None:
+            key = (eta, *[(task.weight, m) for task, m in zip(tasks, counts)])
+        else:
+            key = (eta, *[(weight, m) for m in counts])
         w = self._wcache.get(key)
         if w is None:  # the weights relative to the energy's: the objective is divided by η
             w = np.concatenate([np.full(m, wt / eta) for wt, m in key[1:]])

@@ -295,10 +295,12 @@ class Robot:
         if self.q is None:
             raise WbcError("call robot.update(q, v) before reading per-state quantities")
 
+    # The per-step frame queries check the state and resolve a name inline: tasks and contacts
+    # call them several times a step, with their own frame ids
     def frame_placement(self, frame: str | int) -> pin.SE3:
-        self._require_state()
-        fid = frame if isinstance(frame, int) else self.frame_id(frame)
-        return self.data.oMf[fid]
+        if self.q is None:
+            self._require_state()
+        return self.data.oMf[frame if type(frame) is int else self.frame_id(frame)]
 
     def frame_pose_lists(self, frame: str | int) -> tuple[list, list]:
         """(translation, rotation rows) of a frame's placement as Python floats, read once per
@@ -314,14 +316,16 @@ class Robot:
 
     def frame_jacobian(self, frame: str | int, reference=LOCAL) -> np.ndarray:
         """6×n frame Jacobian [linear; angular] in ``reference`` (LOCAL or LOCAL_WORLD_ALIGNED)."""
-        self._require_state()
-        fid = frame if isinstance(frame, int) else self.frame_id(frame)
+        if self.q is None:
+            self._require_state()
+        fid = frame if type(frame) is int else self.frame_id(frame)
         return pin.getFrameJacobian(self.model, self.data, fid, reference)
 
     def frame_drift(self, frame: str | int, reference=LOCAL) -> np.ndarray:
         """J̇q̇ of a frame: its classical acceleration [linear; angular] at q̈ = 0."""
-        self._require_state()
-        fid = frame if isinstance(frame, int) else self.frame_id(frame)
+        if self.q is None:
+            self._require_state()
+        fid = frame if type(frame) is int else self.frame_id(frame)
         return pin.getFrameClassicalAcceleration(self.model, self.data, fid, reference).vector
 
     def frame_velocity(self, frame: str | int, reference=WORLD_ALIGNED) -> np.ndarray:

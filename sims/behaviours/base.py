@@ -233,9 +233,8 @@ def replayed_time_by_step(log) -> dict:
     """The replayed controller time split by kind of step: by the number of active tracked
     contacts (``contacts``: "1", "2", ...), the steps during a contact ramp (a tracked contact's
     activation strictly between 0 and 1), and the steps the back-end solved (``backend``: no
-    direct answer, see ``qp_direct_fraction``); each {steps, median, p95} in µs. Where a walk's
-    median and p95 come from (its double-support steps carry the force tasks and most active
-    contact bounds)."""
+    direct answer, see ``qp_direct_fraction``); each {steps, median, p95} in µs: which steps a
+    walk's median and p95 come from."""
     rep = np.asarray(log["ctrl_replay_us"], dtype=float)
     keys = [k[: -len("/active")] for k in log.keys() if k.endswith("/active")]
     n_active = np.zeros(len(rep), dtype=int)
