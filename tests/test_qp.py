@@ -580,6 +580,30 @@ def test_status_timings_and_warm_start(robot):
         assert list(fast) == list(exact) and all(fast[k] == pytest.approx(exact[k], rel=1e-12, abs=1e-12) for k in exact)
 
 
+def test_timings_count_a_model_update_made_before_the_step(robot):
+    """A behaviour that updates the robot before the controller's step (to read the model)
+    does not make the step look cheaper: the update's time is in model_update and total."""
+    rng = np.random.default_rng(14)
+    contacts = [foot_contact(robot, "left"), foot_contact(robot, "right")]
+    q = double_support_state(robot, rng)
+    ctrl = wbc.QPController(robot, contacts, motion_tasks(robot, rng, hard=False) + [PostureTask(robot, weight=1e-2)])
+    v = np.zeros(robot.nv)
+    own = ctrl.compute(q, v).status.timings_us  # the step updates the robot itself
+    assert own["model_update_before"] == 0.0
+    q2 = q.copy()
+    q2[7:] += 1e-3
+    robot.update(q2, v)  # the behaviour's update, outside the step
+    count, update_us = robot.update_count, robot.update_us
+    t = ctrl.compute(q2, v).status.timings_us
+    assert robot.update_count == count  # the step found the state computed
+    assert update_us > 0.0 and t["model_update_before"] == update_us
+    assert t["model_update"] >= update_us and t["total"] >= t["model_update"] + t["matrices"] + t["solve"] - 1.0
+    cf = wbc.ClosedFormController(robot, contacts, motion_tasks(robot, rng, hard=True) + [PostureTask(robot, priority=1)])
+    robot.update(q, v)
+    tc = cf.compute(q, v).status.timings_us
+    assert tc["model_update_before"] == robot.update_us and tc["total"] >= tc["model_update"]
+
+
 def test_fast_inequality_cache_matches_the_contacts(robot):
     """formulation.contact_inequalities (cached) equals contacts.stack_inequalities, through
     parameter and activation changes."""

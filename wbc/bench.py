@@ -38,7 +38,8 @@ varying state (every joint follows a 0.02 rad sinusoid at 0.3–1 Hz about the c
 configuration, so warm starts see realistic changes). Reported per controller: median and
 p95 of the whole ``compute`` call (wall clock around it) and of its parts from
 ``status.timings_us``: ``model_update`` (Pinocchio: A, b + g, Jacobians, CoM, A⁻¹ is in
-``matrices``), ``matrices`` (A⁻¹, contact dynamics (4)–(12), task rows, contact conditions),
+``matrices``; when the robot was updated at the step's state before the call, that update's
+time, also given alone as ``model_update_before``), ``matrices`` (A⁻¹, contact dynamics (4)–(12), task rows, contact conditions),
 ``solve`` (closed form: (29)–(40); QP: ``qp_setup`` = energy, objective and constraint
 assembly, + ``qp_solver`` = the back-end's update and solve), ``report`` (q̈ and f_c; the
 task residuals and contact margins are evaluated when first read, which the benchmark does not

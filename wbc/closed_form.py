@@ -171,7 +171,7 @@ class ClosedFormController(Controller):
         res = fast_report(tau, prob, self.contacts, status, f[1] if f is not None and f[0] is tau else None)
         t3 = time.perf_counter()
         timings["report"] = (t3 - t2) * 1e6
-        timings["total"] = (t3 - t0) * 1e6
+        timings["total"] = (t3 - t0) * 1e6 + timings["model_update_before"]
         status.timings_us = timings
         return res
 

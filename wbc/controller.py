@@ -84,14 +84,22 @@ class Controller:
 
     # ------------------------------------------------------------------- step
     def _prepare(self, q, v):
-        """Validate the state, update the model once and assemble the torque-space maps."""
+        """Validate the state, update the model once and assemble the torque-space maps.
+
+        Timings (µs): ``model_update`` and ``matrices``. When the robot was already updated at
+        this state before the call (a behaviour that reads the model first), ``model_update``
+        includes the time that update took (``model_update_before``, also added to the step's
+        ``total``): a control step's cost includes its model update, whoever asked for it first,
+        so that steps timed inside a behaviour compare with the benchmark's."""
         t0 = time.perf_counter()
         robot = self.robot
+        count = robot.update_count
         robot.update(q, v)  # validates q and v (size, finite, unit quaternion)
         t1 = time.perf_counter()
+        before = robot.update_us if robot.update_count == count else 0.0
         prob = build_problem(robot, self.contacts, self._active_tasks())
         t2 = time.perf_counter()
-        return prob, {"model_update": (t1 - t0) * 1e6, "matrices": (t2 - t1) * 1e6}
+        return prob, {"model_update": (t1 - t0) * 1e6 + before, "model_update_before": before, "matrices": (t2 - t1) * 1e6}
 
     def step(self, q, v):
         """Alias of :meth:`compute`."""

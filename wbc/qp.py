@@ -84,7 +84,7 @@ from .closed_form import DEFAULT_REGULARIZATION
 from .controller import Controller
 from .exceptions import WbcError, check_vector
 from .result import ControlResult, ControlStatus, fast_report
-from .solvers import ACTIVE_SET_STATUS, INF, active_set_of, active_set_solution, inactive_set_solution, make_backend
+from .solvers import ACTIVE_SET_STATUS, INF, active_set_of, active_set_solution, inactive_set_solution, make_backend, upper_cholesky
 
 
 
@@ -228,7 +228,7 @@ class QPController(Controller):
         timings["qp_solver"] = self._qp_time * 1e6
         timings["qp_setup"] = solve - timings["qp_solver"]
         timings["report"] = (t3 - t2) * 1e6
-        timings["total"] = (t3 - t0) * 1e6
+        timings["total"] = (t3 - t0) * 1e6 + timings["model_update_before"]
         status.timings_us = timings
         self.last_result = res
         return res
@@ -242,16 +242,20 @@ class QPController(Controller):
         sol = None
         if direct:
             previous = self._active.get(key) if self.warm_active_set else None
+            # H's factor, shared by both attempts (None, H not positive definite: the back-end)
+            U = upper_cholesky(H)
             # the path that answered this level last comes first (an active set tends to
             # persist for many steps, and so does its absence)
-            if previous is not None and self._last_direct.get(key) == ACTIVE_SET_STATUS:
-                sol = active_set_solution(H, g, A, b, C, u, lb, ub, l, previous)
+            if U is None:
+                sol = None
+            elif previous is not None and self._last_direct.get(key) == ACTIVE_SET_STATUS:
+                sol = active_set_solution(H, g, A, b, C, u, lb, ub, l, previous, U=U)
                 if sol is None:
-                    sol = inactive_set_solution(H, g, A, b, C, u, lb, ub, l)
+                    sol = inactive_set_solution(H, g, A, b, C, u, lb, ub, l, U=U)
             else:
-                sol = inactive_set_solution(H, g, A, b, C, u, lb, ub, l)
+                sol = inactive_set_solution(H, g, A, b, C, u, lb, ub, l, U=U)
                 if sol is None and previous is not None:
-                    sol = active_set_solution(H, g, A, b, C, u, lb, ub, l, previous)
+                    sol = active_set_solution(H, g, A, b, C, u, lb, ub, l, previous, U=U)
             self._last_direct[key] = sol.status if sol is not None else None
         if sol is None:
             sol = self._backend(key).solve(H, g, A, b, C, u, lb, ub, l=l)

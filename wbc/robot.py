@@ -19,6 +19,7 @@ import difflib
 import math
 import os
 import sysconfig
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -138,6 +139,11 @@ class Robot:
         self._b = None
         self._pose_lists: dict = {}
         self._state_key = None
+        #: µs the last computing :meth:`update` took (Pinocchio's passes), and how many updates
+        #: have computed: a controller whose state was updated before its ``compute`` (by a
+        #: behaviour that reads the model) counts this time as its own model update
+        self.update_us = 0.0
+        self.update_count = 0
 
     # ----------------------------------------------------------------- description
     def _build_selection(self) -> None:
@@ -244,6 +250,7 @@ class Robot:
         if not force and key == self._state_key:
             return
         self._state_key = None  # until this update has succeeded
+        t0 = time.perf_counter()
         model, data = self.model, self.data
         pin.computeAllTerms(model, data, q, v)
         pin.updateFramePlacements(model, data)
@@ -264,6 +271,8 @@ class Robot:
         self._b = None
         self._pose_lists = {}
         self._state_key = key
+        self.update_count += 1
+        self.update_us = (time.perf_counter() - t0) * 1e6
 
     @property
     def A(self) -> np.ndarray:

@@ -75,7 +75,15 @@ def _equality_step(U, g, E, e):
     return x, lam
 
 
-def inactive_set_solution(H, g, A, b, C, u, lb, ub, l=None) -> QPSolution | None:
+def upper_cholesky(H) -> np.ndarray | None:
+    """U with H = UᵀU (LAPACK's ``dpotrf``), or None when H is not numerically positive
+    definite: the factor both direct answers start from, computed once per level and step."""
+    # H is symmetric: its transpose is the Fortran-ordered array LAPACK wants (no copy)
+    U, info = _dpotrf(H.T, lower=0, clean=1, overwrite_a=0)
+    return U if info == 0 else None
+
+
+def inactive_set_solution(H, g, A, b, C, u, lb, ub, l=None, *, U=None) -> QPSolution | None:
     """The QP's exact optimum when no inequality is active, else ``None``.
 
     The minimiser of ½xᵀHx + gᵀx subject to the equalities alone (H positive definite),
@@ -90,11 +98,12 @@ def inactive_set_solution(H, g, A, b, C, u, lb, ub, l=None) -> QPSolution | None
     ≈ 12–15 µs on Talos (soft tasks; ≈ 30 with hard ones) against ≈ 40 µs for a warm-started
     ProxSuite solve. ``None`` (let the back-end solve) when an inequality is violated, H or S
     is not numerically positive definite (dependent equalities) or the result is not finite.
+    ``U``: H's factor from :func:`upper_cholesky`, when the caller has it.
     """
-    # H is symmetric: its transpose is the Fortran-ordered array LAPACK wants (no copy)
-    U, info = _dpotrf(H.T, lower=0, clean=1, overwrite_a=0)
-    if info != 0:
-        return None
+    if U is None:
+        U = upper_cholesky(H)
+        if U is None:
+            return None
     if not A.shape[0]:
         x = _dpotrs(U, g, lower=0)[0]  # one right-hand side: never threaded (measured)
         np.negative(x, out=x)
@@ -163,7 +172,7 @@ def _holds(slack, active) -> bool:
     return bool(slack.min() >= 0.0)
 
 
-def active_set_solution(H, g, A, b, C, u, lb, ub, l, active: ActiveSet) -> QPSolution | None:
+def active_set_solution(H, g, A, b, C, u, lb, ub, l, active: ActiveSet, *, U=None) -> QPSolution | None:
     """The QP's exact optimum when ``active`` is its active set, else ``None``.
 
     With the active inequalities as equalities E x = e (E = [A; C_upper; C_lower; box rows]),
@@ -180,7 +189,8 @@ def active_set_solution(H, g, A, b, C, u, lb, ub, l, active: ActiveSet) -> QPSol
     between two steps 1 ms apart: it answers most of the steps with active contact bounds
     (a CoP or friction bound during a contact ramp) with two Cholesky factors instead of the
     back-end's iterations. ``None`` when the shape differs, E has dependent rows, or a check
-    fails (the back-end then solves)."""
+    fails (the back-end then solves). ``U``: H's factor from :func:`upper_cholesky`, when the
+    caller has it."""
     n = H.shape[0]
     if active.empty or active.n != n or active.n_rows != C.shape[0] or (active.lower and l is None) \
             or ((active.box_upper or active.box_lower) and lb is None):
@@ -203,9 +213,10 @@ def active_set_solution(H, g, A, b, C, u, lb, ub, l, active: ActiveSet) -> QPSol
                 rhs.append(v[list(idx)])
     E = np.concatenate(blocks) if len(blocks) > 1 else blocks[0]
     e = np.concatenate(rhs) if len(rhs) > 1 else rhs[0]
-    U, info = _dpotrf(H.T, lower=0, clean=1, overwrite_a=0)
-    if info != 0:
-        return None
+    if U is None:
+        U = upper_cholesky(H)
+        if U is None:
+            return None
     step = _equality_step(U, g, E, e)
     if step is None:
         return None
@@ -595,4 +606,4 @@ def make_backend(solver: str = "proxsuite", **options):
     return QpsolversBackend(solver, **options)
 
 
-__all__ = ["QPSolution", "ProxSuiteBackend", "DAQPBackend", "OSQPBackend", "QpsolversBackend", "make_backend", "INF"]
+__all__ = ["QPSolution", "upper_cholesky", "inactive_set_solution", "active_set_solution", "ProxSuiteBackend", "DAQPBackend", "OSQPBackend", "QpsolversBackend", "make_backend", "INF"]
