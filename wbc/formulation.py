@@ -219,6 +219,9 @@ def build_problem(robot, contacts, tasks) -> TorqueProblem:
     tasks, each in the given order; ``prob.row_tasks`` the tasks in that order). The
     :class:`TaskRows` objects (``prob.tasks``, ``prob.row_order``) are built when first read.
     The tasks' terms come from :func:`task_terms`."""
+    contacts = tuple(contacts)
+    # the tasks' Pinocchio queries first, while computeAllTerms' results are fresh in the caches
+    tt = task_terms(robot, contacts, tasks)
     cd = contact_dynamics(robot, contacts)
     act = getattr(robot, "actuated_index", robot.actuated_dofs)  # a slice when contiguous: views
     MS = cd.M[:, act]
@@ -226,7 +229,6 @@ def build_problem(robot, contacts, tasks) -> TorqueProblem:
     F_tau = cd.Jcbar_T[:, act]
     f0 = -cd.f_bias
     prob = TorqueProblem(cd, MS, W, F_tau, f0, cd.Mnle[act])
-    tt = task_terms(robot, cd.contacts, tasks)
     n_m = tt.n_motion
     n = n_m + (0 if tt.t_f is None else len(tt.t_f))
     Y_all = np.empty((n, MS.shape[1]))
