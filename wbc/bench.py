@@ -11,9 +11,9 @@ Cases (Talos, n = 38, k = 32; plane contacts on the soles, μ = 0.7):
   with the CoM reference 5 cm ahead of the CoM, so that the soles' CoP bounds are active at
   every step (the QP's steps with an active inequality: the last active set answers them).
 - ``double_support_walking`` (not in the default run; QP variants with soft tasks only): the
-  walking controller's double-support task set (:mod:`sims.behaviours.walk`'s kinds of task,
-  weights and η = 0.1): CoM, pelvis, torso and head orientation, leg/torso and arm postures,
-  the §V-A foot-moment and foot-shear force tasks. The walking issue's bound is on this
+  walking controller's double-support task set (:mod:`sims.behaviours.walk`'s kinds of task
+  and η = 0.1, with the benchmark's own gains and weights): CoM, pelvis, torso and head
+  orientation, leg/torso and arm postures, the §V-A foot-moment and foot-shear force tasks. The walking issue's bound is on this
   controller; timed here back to back beside case (a) in the same run. Its extra row
   ``inlined_floor`` is the same step written out by hand (:mod:`wbc.bench_floor`: the same
   torque, no abstraction left), what any pure-Python implementation costs at least.

@@ -246,13 +246,11 @@ class QPController(Controller):
             U = upper_cholesky(H)
             # the path that answered this level last comes first (an active set tends to
             # persist for many steps, and so does its absence)
-            if U is None:
-                sol = None
-            elif previous is not None and self._last_direct.get(key) == ACTIVE_SET_STATUS:
+            if U is not None and previous is not None and self._last_direct.get(key) == ACTIVE_SET_STATUS:
                 sol = active_set_solution(H, g, A, b, C, u, lb, ub, l, previous, U=U)
                 if sol is None:
                     sol = inactive_set_solution(H, g, A, b, C, u, lb, ub, l, U=U)
-            else:
+            elif U is not None:
                 sol = inactive_set_solution(H, g, A, b, C, u, lb, ub, l, U=U)
                 if sol is None and previous is not None:
                     sol = active_set_solution(H, g, A, b, C, u, lb, ub, l, previous, U=U)

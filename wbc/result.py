@@ -9,6 +9,23 @@ from dataclasses import dataclass, field
 import numpy as np
 
 
+def _lazy_diagnostic(attr: str, doc: str) -> property:
+    """A :class:`ControlStatus` diagnostic held in ``attr``, the step's pending values evaluated
+    before it is first read or replaced."""
+
+    def get(self):
+        if self._pending is not None:
+            self._evaluate()
+        return getattr(self, attr)
+
+    def set_(self, value):
+        if self._pending is not None:
+            self._evaluate()
+        setattr(self, attr, value)
+
+    return property(get, set_, doc=doc)
+
+
 @dataclass(eq=False)
 class ControlStatus:
     """Outcome of one step.
@@ -39,29 +56,8 @@ class ControlStatus:
     _margins: dict = field(default_factory=dict, repr=False)
     _pending: tuple | None = field(default=None, repr=False, compare=False)
 
-    @property
-    def task_residuals(self) -> dict:
-        if self._pending is not None:
-            self._evaluate()
-        return self._residuals
-
-    @task_residuals.setter
-    def task_residuals(self, value: dict) -> None:
-        if self._pending is not None:
-            self._evaluate()
-        self._residuals = value
-
-    @property
-    def contact_margins(self) -> dict:
-        if self._pending is not None:
-            self._evaluate()
-        return self._margins
-
-    @contact_margins.setter
-    def contact_margins(self, value: dict) -> None:
-        if self._pending is not None:
-            self._evaluate()
-        self._margins = value
+    task_residuals = _lazy_diagnostic("_residuals", "{task name: ‖J q̈ + J̇q̇ − f*‖ (or ‖G f − t‖)} of the step.")
+    contact_margins = _lazy_diagnostic("_margins", "{contact name: exact margins of Fig. 2} of the step.")
 
     def _evaluate(self) -> None:
         """The diagnostics :func:`fast_report` left pending (see there)."""

@@ -315,7 +315,7 @@ class Robot:
         """(translation, rotation rows) of a frame's placement as Python floats, read once per
         state: tasks that work on plain floats (the feet's force tasks, which read the same two
         soles) share them."""
-        fid = frame if isinstance(frame, int) else self.frame_id(frame)
+        fid = frame if type(frame) is int else self.frame_id(frame)
         got = self._pose_lists.get(fid)
         if got is None:
             self._require_state()
