@@ -18,14 +18,16 @@ sysdeps:
 demo: install
 	$(PYTHON) -m sims walk --robot talos --steps 10 --step-length 0.2 --out runs/walk
 
+# the suite (every test not marked slow), then the README's full-length runs (tests marked slow)
 test: install sysdeps lint
 	$(PYTHON) -m pytest -q tests
+	$(PYTHON) -m pytest -q -m slow tests
 
 # ruff: pyflakes, pycodestyle, import order (pyproject.toml's [tool.ruff])
 lint: install
 	$(PYTHON) -m ruff check .
 
-# the README's full-length runs (minutes each; after `make test`, see docs/testing.md)
+# the README's full-length runs alone (minutes each; the second half of `make test`, see docs/testing.md)
 test-slow: install sysdeps
 	$(PYTHON) -m pytest -q -m slow tests
 

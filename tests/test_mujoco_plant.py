@@ -1,6 +1,7 @@
-"""The MuJoCo plant against independent references: Pinocchio's kinematics and ABA, the weight
-of the robot, the momentum balance (contacts, pushes, grasps); the plant interface it shares
-with the PyBullet plant; short behaviours run in it; its errors."""
+"""The MuJoCo plant against independent references: Pinocchio's kinematics, the weight of the
+robot, the momentum balance (contacts, mass edits); short behaviours run in it; its errors. The
+tests that hold for both plants (one step against ABA, pushes, bad torques, rendering, grasps,
+determinism, a fixed base) are in tests/test_plant.py, run on each."""
 
 from __future__ import annotations
 
@@ -12,8 +13,7 @@ from test_plant import PD, com_velocity, random_config
 import wbc
 from sims.mujoco_plant import MuJoCoPlant
 from sims.plants import Plant, make_plant
-from sims.video import VideoRecorder
-from wbc.exceptions import DimensionError, NonFiniteError, UnknownFrameError, WbcError
+from wbc.exceptions import UnknownFrameError, WbcError
 
 G = 9.81
 #: MuJoCo's body frames are the URDF link frames (no inertial re-basing as in PyBullet): its
@@ -24,12 +24,6 @@ KIN_TOL = 1e-9
 @pytest.fixture(scope="module")
 def robots():
     return {name: wbc.load_robot(name) for name in ("talos", "g1")}
-
-
-@pytest.fixture(scope="module")
-def talos_plant(robots):
-    """One Talos plant reused by the tests that reset it (compiling the model takes ~0.5 s)."""
-    return MuJoCoPlant(robots["talos"])
 
 
 # ------------------------------------------------------------------ 1. conventions
@@ -66,30 +60,6 @@ def test_reset_state_round_trip_and_kinematics(robots, name):
         np.testing.assert_allclose(vel6[:3], ref.angular, atol=1e-9, err_msg=lname)
         np.testing.assert_allclose(vel6[3:], ref.linear, atol=1e-9, err_msg=lname)
     assert plant.mass == pytest.approx(pin.computeTotalMass(model), rel=1e-9)
-
-
-# ------------------------------------------------------------------ 2. dynamics
-@pytest.mark.parametrize("name", ["talos", "g1"])
-def test_one_step_matches_aba(robots, name):
-    """In the air, no damping, no contact: one step's Δv/dt is Pinocchio's forward dynamics."""
-    robot = robots[name]
-    model = robot.model
-    data = model.createData()
-    rng = np.random.default_rng(2)
-    plant = MuJoCoPlant(robot)
-    for _ in range(3):
-        q = random_config(robot, rng)
-        v = 0.2 * rng.normal(size=model.nv)
-        tau = rng.uniform(-10, 10, size=robot.k)
-        plant.reset(q, v)
-        plant.step(tau)
-        _, v_next = plant.state()
-        a_plant = (v_next - v) / plant.dt
-        a_ref = pin.aba(model, data, q, v, robot.S.T @ tau)
-        # the joints to 1e-6; the base's linear velocity MuJoCo integrates in world axes, read
-        # back in the base axes of the next step: Δ(Rᵀ v) differs from Rᵀ Δv by O(|ω| dt)
-        assert np.linalg.norm(a_plant[6:] - a_ref[6:]) <= 1e-6 * np.linalg.norm(a_ref[6:])
-        assert np.linalg.norm(a_plant - a_ref) <= 1e-4 * np.linalg.norm(a_ref)
 
 
 # ------------------------------------------------------------------ 3. standing
@@ -177,55 +147,10 @@ def test_scaled_masses_and_shifted_com(robots):
         plant.scale_masses(0.0)
 
 
-# ------------------------------------------------------------------ 4. pushes
-def test_push_changes_velocity_by_impulse_over_mass(robots, talos_plant):
-    robot = robots["talos"]
-    plant = talos_plant
-    plant.clear_pushes()
-    q_ref = robot.q_reference("half_sitting")
-    q0 = q_ref.copy()
-    q0[2] += 3.0
-    plant.reset(q0)
-    ctrl = PD(robot, q_ref, contacts=[])
-    m = plant.mass
-    t0 = plant.time
-    F1, F2 = np.array([0.0, 300.0, 0.0]), np.array([150.0, 0.0, 0.0])
-    plant.add_push("base_link", F1, duration=0.1, start=t0 + 0.02)
-    plant.add_push("torso_2_link", F2, duration=0.05, start=t0 + 0.05)
-    q, v = plant.state()
-    vc0 = com_velocity(robot, q, v)
-    for i in range(200):
-        q, v = plant.state()
-        if i == 19:
-            np.testing.assert_allclose(com_velocity(robot, q, v) - vc0, [0, 0, -G * 0.019], atol=1e-9)
-        plant.step(ctrl(q, v))
-    q, v = plant.state()
-    T = 200 * plant.dt
-    expected = (F1 * 0.1 + F2 * 0.05) / m + np.array([0, 0, -G * T])
-    np.testing.assert_allclose(com_velocity(robot, q, v) - vc0, expected, atol=1e-4)  # O(dt) discretisation
-    with pytest.raises(UnknownFrameError, match="base_link"):
-        plant.add_push("base_lnk", F1, duration=0.1)
-
-
 # ------------------------------------------------------------------ 5. errors
-def test_bad_torques_raise_clear_errors(robots):
-    robot = robots["g1"]
-    plant = MuJoCoPlant(robot)
-    q0, v0 = plant.state()
-    with pytest.raises(DimensionError, match=f"size k = {robot.k}"):
-        plant.step(np.zeros(robot.k + 1))
-    tau = np.zeros(robot.k)
-    tau[3] = np.nan
-    with pytest.raises(NonFiniteError, match=robot.actuated_joint_names[3]):
-        plant.step(tau)
-    assert plant.time == 0.0
-    q1, v1 = plant.state()
-    np.testing.assert_array_equal(q1, q0)
-    np.testing.assert_array_equal(v1, v0)
-    with pytest.raises(DimensionError):
-        plant.reset(q0[:-1])
+def test_gui_is_refused(robots):
     with pytest.raises(WbcError, match="GUI"):
-        MuJoCoPlant(robot, gui=True)
+        MuJoCoPlant(robots["g1"], gui=True)
 
 
 def test_unknown_plant_and_unloadable_urdf(robots, tmp_path, monkeypatch):
@@ -259,70 +184,7 @@ def test_cli_plant_flag_errors(capsys, monkeypatch):
     assert "pip install .[mujoco]" in capsys.readouterr().err
 
 
-# ------------------------------------------------------------------ 6. rendering
-def test_render_and_video(robots, tmp_path):
-    plant = MuJoCoPlant(robots["g1"])
-    img = plant.render(width=160, height=120)
-    assert img.shape == (120, 160, 3) and img.dtype == np.uint8
-    assert img.std() > 5
-    rec = VideoRecorder(tmp_path / "clip.mp4", fps=10)
-    for _ in range(3):
-        plant.step(np.zeros(robots["g1"].k))
-        rec.add(plant.render(width=64, height=48))
-    assert rec.close().stat().st_size > 0
-
-
 # ------------------------------------------------------------------ extras
-def test_grasp_holds_and_reports_the_weld_force(robots):
-    robot = robots["talos"]
-    plant = MuJoCoPlant(robot)
-    q_ref = robot.q_reference("half_sitting")
-    q0 = q_ref.copy()
-    q0[2] += 1.0
-    plant.reset(q0)
-    hand = robot.hands["left"]
-    ctrl = PD(robot, q_ref, contacts=[hand])
-    X0 = plant.link_origin(hand)
-    bar = plant.add_box([0.02, 0.3, 0.02], X0.translation + [0.0, 0.0, 0.3])
-    cid = plant.grasp(hand, bar)
-    q, v = plant.state()
-    p0 = plant.mass * com_velocity(robot, q, v)
-    impulse = np.zeros(3)
-    n = 300
-    for _ in range(n):
-        q, v = plant.state()
-        plant.step(ctrl(q, v))
-        f = plant.constraint_force(cid)
-        assert f.shape == (6,)
-        impulse += f[:3] * plant.dt
-    q, v = plant.state()
-    assert np.linalg.norm(plant.link_origin(hand).translation - X0.translation) < 2e-3
-    dp = plant.mass * com_velocity(robot, q, v) - p0
-    np.testing.assert_allclose(dp, impulse - np.array([0, 0, plant.mass * G]) * n * plant.dt, atol=0.01)
-    assert impulse[2] > 0.5 * plant.mass * G * n * plant.dt
-    plant.release(cid)
-    for _ in range(50):
-        q, v = plant.state()
-        plant.step(ctrl(q, v))
-    assert com_velocity(robot, *plant.state())[2] < -0.3
-    with pytest.raises(WbcError):
-        plant.constraint_force(cid)
-
-
-def test_deterministic(robots):
-    robot = robots["g1"]
-
-    def run():
-        plant = MuJoCoPlant(robot, seed=3)
-        ctrl = PD(robot, robot.q_reference("half_sitting"))
-        plant.add_push("pelvis", [20.0, 0.0, 0.0], duration=0.02)
-        for _ in range(60):
-            plant.step(ctrl(*plant.state()))
-        return np.concatenate(plant.state())
-
-    np.testing.assert_array_equal(run(), run())
-
-
 def test_static_geometry_friction_and_collision_filter(robots):
     robot = robots["talos"]
     plant = MuJoCoPlant(robot, ground_friction=0.0)
@@ -355,28 +217,6 @@ def test_static_geometry_friction_and_collision_filter(robots):
     assert {b for n, b, _ in plant.contact_list() if plant.link_mask(sole)[plant.link_index[n] + 1]} <= {plant.ground}
     with pytest.raises(WbcError, match="friction"):
         plant.set_friction("left_sole_link", 0.5)
-
-
-def test_fixed_base_model(robots):
-    talos = robots["talos"]
-    robot = wbc.load_urdf(talos.urdf_path, floating_base=False, package_dirs=talos.package_dirs)
-    model = robot.model
-    plant = MuJoCoPlant(robot, ground=False)
-    assert plant.fixed_base and plant.ground is None
-    rng = np.random.default_rng(4)
-    lo, hi = model.lowerPositionLimit, model.upperPositionLimit
-    q = lo + (hi - lo) * rng.uniform(0.15, 0.85, size=model.nq)
-    v = 0.2 * rng.normal(size=model.nv)
-    tau = rng.uniform(-10, 10, size=robot.k)
-    plant.reset(q, v)
-    data = model.createData()
-    pin.framesForwardKinematics(model, data, q)
-    sole = plant.link_origin("left_sole_link")
-    np.testing.assert_allclose(sole.homogeneous, data.oMf[model.getFrameId("left_sole_link")].homogeneous, atol=KIN_TOL)
-    plant.step(tau)
-    _, v_next = plant.state()
-    a_ref = pin.aba(model, data, q, v, robot.S.T @ tau)
-    assert np.linalg.norm((v_next - v) / plant.dt - a_ref) <= 1e-6 * np.linalg.norm(a_ref)  # no base: exact
 
 
 # ------------------------------------------------------------------ behaviours in MuJoCo

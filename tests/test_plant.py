@@ -1,5 +1,7 @@
 """The PyBullet plant against independent references: Pinocchio's kinematics and ABA, the
-weight of the robot, and the momentum balance (impulses of contacts, pushes and grasps)."""
+weight of the robot, and the momentum balance (impulses of contacts, pushes and grasps). The
+tests that hold for any plant of :mod:`sims.plants` run on both engines (``PLANTS``);
+tests/test_mujoco_plant.py has MuJoCo's own."""
 
 from __future__ import annotations
 
@@ -9,6 +11,7 @@ import pytest
 
 import wbc
 from sims.plant import PyBulletPlant
+from sims.plants import make_plant
 from sims.video import VideoRecorder
 from wbc.exceptions import DimensionError, NonFiniteError, UnknownFrameError, WbcError
 
@@ -16,6 +19,10 @@ G = 9.81
 # PyBullet keeps link frames relative to principal-axes COM frames it gets by diagonalising the
 # URDF inertias: its link placements agree with Pinocchio to ~1e-7 (m, rad), not to round-off.
 KIN_TOL = 1e-6
+#: ... MuJoCo's body frames are the URDF link frames: its kinematics agrees to round-off
+KIN_TOLS = {"pybullet": KIN_TOL, "mujoco": 1e-9}
+#: the engines under the plant interface (sims.plants.make_plant)
+PLANTS = ("pybullet", "mujoco")
 
 
 @pytest.fixture(scope="module")
@@ -119,13 +126,23 @@ def test_reset_state_round_trip_and_kinematics(robots, name):
 
 
 # ------------------------------------------------------------------ 2. dynamics
+#: one step's Δv/dt against ABA, relative: (whole v, the base's 6, the joints); None: not held
+#: PyBullet: its re-based inertias and contact-free step agree to 1 %; MuJoCo (no damping, no
+#: contact) to 1e-6 on the joints, and on the base to O(|ω| dt): it integrates the base's linear
+#: velocity in world axes, read back in the base axes of the next step
+ABA_TOLS = {"pybullet": (1e-2, 1e-2, None), "mujoco": (1e-4, None, 1e-6)}
+
+
+@pytest.mark.parametrize("plant_name", PLANTS)
 @pytest.mark.parametrize("name", ["talos", "g1"])
-def test_one_step_matches_aba(robots, name):
+def test_one_step_matches_aba(robots, name, plant_name):
+    """In the air, no contact: one step's Δv/dt is Pinocchio's forward dynamics."""
     robot = robots[name]
     model = robot.model
     data = model.createData()
     rng = np.random.default_rng(2)
-    plant = PyBulletPlant(robot)
+    plant = make_plant(plant_name, robot)
+    tol_all, tol_base, tol_joints = ABA_TOLS[plant_name]
     for _ in range(3):
         q = random_config(robot, rng)
         v = 0.2 * rng.normal(size=model.nv)
@@ -135,9 +152,11 @@ def test_one_step_matches_aba(robots, name):
         _, v_next = plant.state()
         a_plant = (v_next - v) / plant.dt
         a_ref = pin.aba(model, data, q, v, robot.S.T @ tau)
-        assert np.linalg.norm(a_plant - a_ref) <= 1e-2 * np.linalg.norm(a_ref)
-        # the base alone (gravity-dominated) as well
-        assert np.linalg.norm(a_plant[:6] - a_ref[:6]) <= 1e-2 * np.linalg.norm(a_ref[:6]) + 1e-6
+        assert np.linalg.norm(a_plant - a_ref) <= tol_all * np.linalg.norm(a_ref)
+        if tol_base is not None:  # the base alone (gravity-dominated) as well
+            assert np.linalg.norm(a_plant[:6] - a_ref[:6]) <= tol_base * np.linalg.norm(a_ref[:6]) + 1e-6
+        if tol_joints is not None:
+            assert np.linalg.norm(a_plant[6:] - a_ref[6:]) <= tol_joints * np.linalg.norm(a_ref[6:])
 
 
 # ------------------------------------------------------------------ 3. standing
@@ -197,9 +216,10 @@ def test_standing_contact_forces_and_momentum_balance(robots, name):
 
 
 # ------------------------------------------------------------------ 4. pushes
-def test_push_changes_velocity_by_impulse_over_mass(robots):
+@pytest.mark.parametrize("plant_name", PLANTS)
+def test_push_changes_velocity_by_impulse_over_mass(robots, plant_name):
     robot = robots["talos"]
-    plant = PyBulletPlant(robot)
+    plant = make_plant(plant_name, robot)
     q_ref = robot.q_reference("half_sitting")
     q0 = q_ref.copy()
     q0[2] += 3.0  # in the air
@@ -220,7 +240,7 @@ def test_push_changes_velocity_by_impulse_over_mass(robots):
     T = 200 * plant.dt
     dvc = com_velocity(robot, q, v) - vc0
     expected = (F1 * 0.1 + F2 * 0.05) / m + np.array([0, 0, -G * T])
-    np.testing.assert_allclose(dvc, expected, atol=1e-4)
+    np.testing.assert_allclose(dvc, expected, atol=1e-4)  # O(dt) discretisation
     # the base link (pushed at its origin, joints held) moves along the push by about J/m
     R = pin.Quaternion(q[6], q[3], q[4], q[5]).toRotationMatrix()
     dvb = R @ v[:3] - vb0
@@ -230,20 +250,21 @@ def test_push_changes_velocity_by_impulse_over_mass(robots):
 
 
 # ------------------------------------------------------------------ 5. errors
-def test_bad_torques_raise_clear_errors(robots):
+@pytest.mark.parametrize("plant_name", PLANTS)
+def test_bad_torques_raise_clear_errors(robots, plant_name):
     robot = robots["g1"]
-    plant = PyBulletPlant(robot)
+    plant = make_plant(plant_name, robot)
     q0, v0 = plant.state()
     with pytest.raises(DimensionError, match=f"size k = {robot.k}"):
         plant.step(np.zeros(robot.k + 1))
-    with pytest.raises(ValueError):
+    with pytest.raises(DimensionError, match=rf"shape \({robot.k}, 1\)"):
         plant.step(np.zeros((robot.k, 1)))
     tau = np.zeros(robot.k)
     tau[3] = np.nan
     with pytest.raises(NonFiniteError, match=robot.actuated_joint_names[3]):
         plant.step(tau)
     tau[3] = np.inf
-    with pytest.raises(WbcError):
+    with pytest.raises(NonFiniteError, match=robot.actuated_joint_names[3]):
         plant.step(tau)
     assert plant.time == 0.0
     q1, v1 = plant.state()
@@ -254,8 +275,9 @@ def test_bad_torques_raise_clear_errors(robots):
 
 
 # ------------------------------------------------------------------ 6. rendering
-def test_render_and_video(robots, tmp_path):
-    plant = PyBulletPlant(robots["g1"])
+@pytest.mark.parametrize("plant_name", PLANTS)
+def test_render_and_video(robots, tmp_path, plant_name):
+    plant = make_plant(plant_name, robots["g1"])
     img = plant.render(width=160, height=120)
     assert img.shape == (120, 160, 3) and img.dtype == np.uint8
     assert img.std() > 5  # not a blank frame
@@ -269,9 +291,10 @@ def test_render_and_video(robots, tmp_path):
 
 
 # ------------------------------------------------------------------ extras
-def test_grasp_holds_and_reports_the_weld_force(robots):
+@pytest.mark.parametrize("plant_name", PLANTS)
+def test_grasp_holds_and_reports_the_weld_force(robots, plant_name):
     robot = robots["talos"]
-    plant = PyBulletPlant(robot)
+    plant = make_plant(plant_name, robot)
     q_ref = robot.q_reference("half_sitting")
     q0 = q_ref.copy()
     q0[2] += 1.0
@@ -305,13 +328,15 @@ def test_grasp_holds_and_reports_the_weld_force(robots):
         plant.constraint_force(cid)
 
 
-def test_deterministic(robots):
-    robot = robots["talos"]
+@pytest.mark.parametrize("plant_name", PLANTS)
+@pytest.mark.parametrize("name, root", [("talos", "base_link"), ("g1", "pelvis")])
+def test_deterministic(robots, plant_name, name, root):
+    robot = robots[name]
 
     def run():
-        plant = PyBulletPlant(robot, seed=3)
+        plant = make_plant(plant_name, robot, seed=3)
         ctrl = PD(robot, robot.q_reference("half_sitting"))
-        plant.add_push("base_link", [20.0, 0.0, 0.0], duration=0.02)
+        plant.add_push(root, [20.0, 0.0, 0.0], duration=0.02)
         for _ in range(60):
             plant.step(ctrl(*plant.state()))
         return np.concatenate(plant.state())
@@ -346,12 +371,14 @@ def test_static_geometry_and_friction(robots):
     assert com_velocity(robot, *plant.state())[0] - vx0 == pytest.approx(6.0 / plant.mass, rel=0.02)
 
 
-def test_fixed_base_model(robots):
-    """A model loaded without free-flyer: welded at the origin, same dynamics as Pinocchio."""
+@pytest.mark.parametrize("plant_name", PLANTS)
+def test_fixed_base_model(robots, plant_name):
+    """A model loaded without free-flyer: welded at the origin, same dynamics as Pinocchio (PyBullet
+    to 1 %, as in the air; MuJoCo to 1e-6: with no base, no frame change in its integration)."""
     talos = robots["talos"]
     robot = wbc.load_urdf(talos.urdf_path, floating_base=False, package_dirs=talos.package_dirs)
     model = robot.model
-    plant = PyBulletPlant(robot, ground=False)
+    plant = make_plant(plant_name, robot, ground=False)
     assert plant.fixed_base and plant.ground is None
     rng = np.random.default_rng(4)
     lo, hi = model.lowerPositionLimit, model.upperPositionLimit
@@ -362,11 +389,13 @@ def test_fixed_base_model(robots):
     data = model.createData()
     pin.framesForwardKinematics(model, data, q)
     sole = plant.link_origin("left_sole_link")
-    np.testing.assert_allclose(sole.homogeneous, data.oMf[model.getFrameId("left_sole_link")].homogeneous, atol=KIN_TOL)
+    ref = data.oMf[model.getFrameId("left_sole_link")]
+    np.testing.assert_allclose(sole.homogeneous, ref.homogeneous, atol=KIN_TOLS[plant_name])
     plant.step(tau)
     _, v_next = plant.state()
     a_ref = pin.aba(model, data, q, v, robot.S.T @ tau)
-    assert np.linalg.norm((v_next - v) / plant.dt - a_ref) <= 1e-2 * np.linalg.norm(a_ref)
+    tol = {"pybullet": 1e-2, "mujoco": 1e-6}[plant_name]
+    assert np.linalg.norm((v_next - v) / plant.dt - a_ref) <= tol * np.linalg.norm(a_ref)
 
 
 def test_logged_wrenches_equal_the_plant_at_each_step(robots):
