@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from test_walk import check_qp_shortcuts
 
 from sims.cli import main
 
@@ -45,22 +46,10 @@ def planned_distance(steps: int, step_length: float, turn_deg: float = 0.0) -> f
     return step_length * n if dth == 0 else step_length * np.sin(n * dth / 2) / np.sin(dth / 2)
 
 
-#: A contact row counts as active when its margin (N, N·m) is within this of its bound: the
-#: back-end's answers sit on their active rows to its accuracy (ProxSuite eps_abs 1e-13 on the
-#: scaled problem, ≲ 1e-7 N at these forces), an inactive row is tenths of a newton or more away.
-ACTIVE_MARGIN = 1e-6
-
-
 def test_make_demo_walks_10_steps_and_1_80_m(tmp_path):
-    """``make demo``: 10 steps of 0.2 m, the feet advance 1.80 m (README, results table).
-
-    The QP's shortcuts (docs/controllers.md) are checked by what makes them exact, not by the
-    fraction of direct answers of one run (98.5–99.2 % between processes, a figure of the
-    command: ProxSuite's answers, and the active sets read from them, vary at round-off):
-    a step whose answer has no active contact row must have been answered without the
-    back-end (the equality-only minimiser is then the QP's optimum), and the last active set
-    must answer most steps that have one (it changes only at a few steps of each 1 ms-sampled
-    contact phase)."""
+    """``make demo``: 10 steps of 0.2 m, the feet advance 1.80 m (README, results table). The
+    QP's shortcuts by what makes them exact (``check_qp_shortcuts``), not by the fraction of
+    direct answers (98.5–99.2 % between processes: a figure of the command)."""
     m, out = run(tmp_path, "walk", "--robot", "talos", "--steps", "10", "--step-length", "0.2", "--no-replay-timing")
     assert not m["fell"] and m["steps"] == 10 and m["qp_failures"] == 0 and m["fallbacks"] == 0
     assert round(planned_distance(10, 0.2), 2) == 1.80
@@ -69,28 +58,24 @@ def test_make_demo_walks_10_steps_and_1_80_m(tmp_path):
     # stance foot moves is the soft contact's creep, not a slide: below a millimetre
     assert m["max_friction_use"] < 1.0 and m["max_foot_slip_m"] < 1e-3
     with np.load(out / "log.npz") as z:
-        direct, margin = z["qp_direct"], z["min_margin"]
-    active = margin <= ACTIVE_MARGIN
-    assert not np.any(~direct & ~active), "a step with every contact row inactive went to the back-end"
-    assert 0 < active.sum() < len(direct)  # both shortcuts are exercised (CoP / friction bounds at the ramps)
-    # the back-end at fewer than half the steps with an active row: the active set holds over
-    # two steps on average (it holds for tens of steps at 1 kHz; without the warm active set the
-    # back-end answers all of them, --no-warm-active-set)
-    assert np.sum(~direct) < 0.5 * active.sum(), (np.sum(~direct), active.sum())
+        check_qp_shortcuts(z["qp_direct"], z["min_margin"])
 
 
 def test_talos_turns_90_degrees(tmp_path):
     """``walk --steps 8 --step-length 0.1 --turn 90``: 8 steps, yaw 90.0°, 0.63 m (table)."""
-    m, _ = run(tmp_path, "walk", "--robot", "talos", "--steps", "8", "--step-length", "0.1", "--turn", "90", "--no-replay-timing")
+    m, out = run(tmp_path, "walk", "--robot", "talos", "--steps", "8", "--step-length", "0.1", "--turn", "90",
+                 "--no-replay-timing")
     assert not m["fell"] and m["steps"] == 8 and m["qp_failures"] == 0
     assert m["yaw_change_deg"] == pytest.approx(90.0, abs=0.05)  # the README's 90.0° to its decimal
     assert round(planned_distance(8, 0.1, 90.0), 2) == 0.63  # 0.6315 m: seven 0.1 m chords of the arc
     assert m["distance_m"] == pytest.approx(0.63, abs=0.005)
+    with np.load(out / "log.npz") as z:
+        check_qp_shortcuts(z["qp_direct"], z["min_margin"])
 
 
 def test_g1_walks_10_steps(tmp_path):
     """``walk --robot g1 --steps 10``: 10 steps of 0.15 m, 1.35 m (table)."""
-    m, _ = run(tmp_path, "walk", "--robot", "g1", "--steps", "10", "--no-replay-timing")
+    m, out = run(tmp_path, "walk", "--robot", "g1", "--steps", "10", "--no-replay-timing")
     assert not m["fell"] and m["steps"] == 10 and m["qp_failures"] == 0
     assert round(planned_distance(10, m["gait"]["step_length"]), 2) == 1.35
     assert m["distance_m"] == pytest.approx(1.35, abs=0.005)
@@ -98,6 +83,8 @@ def test_g1_walks_10_steps(tmp_path):
     # stance foot sliding by a centimetre, a fifteenth of its 0.15 m step, is a walk that does
     # not hold its footholds (the bound tests/test_walk.py holds Talos's walk to)
     assert m["max_friction_use"] < 1.0 and m["max_foot_slip_m"] < 0.01
+    with np.load(out / "log.npz") as z:
+        check_qp_shortcuts(z["qp_direct"], z["min_margin"])
 
 
 def test_window_path_and_force(tmp_path):

@@ -20,6 +20,29 @@ def walk(steps=4, pushes=(), replay=False, **kwargs):
     return beh, metrics, runner.log
 
 
+#: A contact row counts as active when its margin (N, N·m) is within this of its bound: the
+#: back-end's answers sit on their active rows to its accuracy (ProxSuite eps_abs 1e-13 on the
+#: scaled problem, ≲ 1e-7 N at these forces), an inactive row is tenths of a newton or more away.
+ACTIVE_MARGIN = 1e-6
+
+
+def check_qp_shortcuts(direct, min_margin):
+    """The QP's two shortcuts (docs/controllers.md) by what makes them exact, on a run's log
+    (``qp_direct``, ``min_margin`` per step) of a walk (no joint-limit rows, the torque box far):
+    a step whose answer has no active contact row was answered without the back-end (the
+    equality-only minimiser is then the QP's optimum, which the shortcut finds), and the last
+    active set answers most steps that have one: the back-end at fewer than half of them, i.e.
+    the active set holds over two 1 ms steps on average (it holds for tens of steps within a
+    contact phase; without the warm active set, ``--no-warm-active-set``, the back-end answers
+    all of them). The fraction of direct answers itself moves between processes (ProxSuite's
+    answers, and the active sets read from them, differ at round-off)."""
+    direct = np.asarray(direct, dtype=bool)
+    active = np.asarray(min_margin) <= ACTIVE_MARGIN
+    assert not np.any(~direct & ~active), "a step with every contact row inactive went to the back-end"
+    assert 0 < active.sum() < len(direct)  # both shortcuts are exercised (CoP / friction bounds at the ramps)
+    assert 0 < np.sum(~direct) < 0.5 * active.sum(), (int(np.sum(~direct)), int(active.sum()))
+
+
 @pytest.fixture(scope="module")
 def four_steps():
     return walk(4, replay=True)
@@ -38,7 +61,8 @@ def test_talos_walks_four_steps_forward(four_steps):
     # every solve path is exercised: most steps have no active inequality (the QP's exact
     # inactive-set optimum answers), most of the others (CoP bounds around the ramps) are
     # answered by the last active set, and the rest (the active set changed) go to ProxSuite
-    assert 0.9 < m["qp_direct_fraction"] < 1.0
+    check_qp_shortcuts(log["qp_direct"], log["min_margin"])
+    assert 0.0 < m["qp_direct_fraction"] < 1.0
 
 
 def test_controller_time_is_reported_in_the_loop_and_replayed(four_steps, tmp_path):
