@@ -30,7 +30,7 @@ test-slow: install sysdeps
 	$(PYTHON) -m pytest -q -m slow tests
 
 bench: install
-	$(PYTHON) -m wbc.bench --json runs/bench.json
+	$(PYTHON) -m sims.bench --json runs/bench.json
 
 # The README's results table: every demo run of the table into runs/final/, then the table.
 FINAL = runs/final

@@ -1,6 +1,6 @@
 """What a PyBullet step between two control steps costs a controller: ``python -m sims.loop_bench``.
 
-The benchmark (``python -m wbc.bench``) times control steps back to back, like the peers'
+The benchmark (``python -m sims.bench``) times control steps back to back, like the peers'
 figures the QP issue's bound comes from. In a simulation every control step follows a
 PyBullet step, which evicts the controller's code and data from the CPU caches, and the
 controller then takes longer (the walking runs measure 1.3–1.7× their replayed time). This
@@ -13,7 +13,7 @@ the two runs interleaved. Controllers:
 - ``double_support/qp_proxsuite``: the benchmark's case (a), the QP issue's bound's case;
 - ``double_support_walking/qp_proxsuite``: the walking controller's double-support step;
 - ``double_support_walking/inlined_floor``: the same step written out by hand
-  (:mod:`wbc.bench_floor`), the floor of pure Python.
+  (:mod:`sims.bench.floor`), the floor of pure Python.
 
 Printed as a table and, with ``--json FILE``, written as JSON: per controller the median and
 p95 µs of both runs and their ratio.
@@ -28,7 +28,7 @@ import time
 
 import numpy as np
 
-from wbc.bench import write_json
+from .bench.timing import write_json
 
 CONTROLLERS = (("double_support", "qp"), ("double_support_walking", "qp"), ("double_support_walking", "inlined"))
 RESET_EVERY = 500
@@ -41,7 +41,7 @@ def _label(case: str, kind: str) -> str:
 def time_controller(robot, ctrl, q0, steps: int, warmup: int, plant=None) -> np.ndarray:
     """µs of each ``ctrl.compute`` on the benchmark's trajectory, with a plant step between two
     steps when ``plant`` is given (its torque: the controller's last one)."""
-    from wbc.bench import trajectory
+    from .bench.timing import trajectory
 
     out = []
     if plant is not None:
@@ -62,8 +62,8 @@ def time_controller(robot, ctrl, q0, steps: int, warmup: int, plant=None) -> np.
 
 def run(steps: int = 2000, warmup: int = 200, repeat: int = 2) -> dict:
     import wbc
-    from wbc.bench import build_case, machine_info
 
+    from .bench.controllers import build_case, machine_info
     from .plant import PyBulletPlant
 
     robot = wbc.load_robot("talos")

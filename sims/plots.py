@@ -89,7 +89,7 @@ def plot_controller_time(beh, log, out) -> Path:
     back to back without the plant, :mod:`sims.replay`), over time and as a distribution,
     against the QP issue's bound (median and p95). The replay runs after the loop: on a shared
     machine the two can meet different phases of its speed."""
-    from wbc.bench import CONTROL_STEP_BOUND_US
+    from .bench import CONTROL_STEP_BOUND_US
 
     t = log["t"]
     series = [("in the loop", log["ctrl_us"])]

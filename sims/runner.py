@@ -69,7 +69,7 @@ class RunConfig:
     #: controller's cost in the benchmark's conditions (metrics ``controller_time_replayed_us``)
     replay_factory: object = None
     #: time the benchmark's case (a) just before and just after the loop
-    #: (:class:`wbc.bench.CaseABaseline`; metrics ``benchmark_case_a_us`` and the controller
+    #: (:class:`sims.bench.controllers.CaseABaseline`; metrics ``benchmark_case_a_us`` and the controller
     #: times' ratios to it)
     baseline: bool = False
     #: how the plant differs from the controller's model (:mod:`sims.perturb`; None: nominal)
@@ -107,7 +107,7 @@ class Runner:
             beh.pushes = list(getattr(beh, "pushes", None) or []) + self.random_pushes
         baseline = before = None
         if cfg.baseline:
-            from wbc.bench import CaseABaseline
+            from .bench.controllers import CaseABaseline
 
             baseline = CaseABaseline()
             before = baseline.measure()

@@ -1,11 +1,11 @@
 """The benchmark's command line and output format (a few steps: timing itself is measured by
-``python -m wbc.bench``, never asserted in a test)."""
+``python -m sims.bench``, never asserted in a test)."""
 
 from __future__ import annotations
 
 import json
 
-from wbc import bench
+from sims.bench import controllers as bench
 
 
 def test_bench_writes_the_documented_json_and_markdown(tmp_path, capsys):
@@ -36,7 +36,7 @@ def test_cop_case_has_active_bounds_that_the_last_active_set_answers():
     """The extra case (d): every step has an active CoP bound (the inactive-set optimum is
     refused), ProxSuite solves the first and the last active set answers the next ones."""
     import wbc
-    from wbc.bench import build_case, trajectory
+    from sims.bench.controllers import build_case, trajectory
     from wbc.solvers import ACTIVE_SET_STATUS
 
     robot = wbc.load_robot("talos")
@@ -53,7 +53,7 @@ def test_walking_case_is_the_walking_task_set_on_the_qp_only(tmp_path):
     import pytest
 
     import wbc
-    from wbc.bench import build_case
+    from sims.bench.controllers import build_case
 
     out = tmp_path / "walking.json"
     assert bench.main(["--steps", "10", "--warmup", "2", "--cases", "double_support_walking", "--backends", "proxsuite",
@@ -71,15 +71,15 @@ def test_walking_case_is_the_walking_task_set_on_the_qp_only(tmp_path):
 
 
 def test_inlined_walking_step_is_the_walking_controller_written_out():
-    """``inlined_floor`` (wbc.bench_floor) times the same step as the walking case's controller:
+    """``inlined_floor`` (sims.bench.floor) times the same step as the walking case's controller:
     the same τ, q̈ and f_c to round-off at every step of the benchmark's trajectory, where no
     inequality is active (the floor's only case; it says so otherwise)."""
     import numpy as np
     import pytest
 
     import wbc
-    from wbc.bench import build_case, trajectory
-    from wbc.bench_floor import InlinedWalkingStep
+    from sims.bench.controllers import build_case, trajectory
+    from sims.bench.floor import InlinedWalkingStep
 
     robot = wbc.load_robot("talos")
     ctrl, q0 = build_case(robot, "double_support_walking", "qp")

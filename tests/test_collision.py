@@ -413,7 +413,7 @@ def test_the_prefilter_never_overestimates_a_distance(robot, seed):
     """The swept-sphere bound used to skip far pairs is ≤ coal's distance for every pair (capsules,
     spheres, a mesh hull, a box, a cylinder, the ground, self pairs) at perturbed postures; a
     pair skipped by it is truly beyond d_i."""
-    from wbc.collision_bench import collision_object
+    from sims.bench.collision import collision_object
 
     ca = _pairs_for_derivatives(robot)
     ladder_near = collision_object(robot, "near_urdf")

@@ -26,8 +26,8 @@ def test_the_plant_between_steps_is_stepped_and_put_back(monkeypatch):
     """Every timed step is followed by one plant step, and the plant is reset to the initial
     state every RESET_EVERY steps (so that it keeps standing on its contacts)."""
     import wbc
+    from sims.bench.controllers import build_case
     from sims.plant import PyBulletPlant
-    from wbc.bench import build_case
 
     robot = wbc.load_robot("talos")
     plant = PyBulletPlant(robot)

@@ -886,7 +886,7 @@ def test_diagnostics_are_evaluated_when_read_with_the_values_of_their_step(robot
     ends at τ, q̈, f_c); read later they are the step's own values (those of the eager
     ``wbc.result.report``), even after the caller changed the result's arrays in place and the
     contacts' activation for the next step."""
-    from wbc.bench import build_case, trajectory
+    from sims.bench.controllers import build_case, trajectory
     from wbc.formulation import build_problem
     from wbc.result import ControlStatus, report
 
@@ -919,7 +919,7 @@ def test_a_status_with_pending_diagnostics_equals_its_evaluated_copy(robot):
     """Equality compares the diagnostics' values, evaluated first (not the pending state)."""
     import copy
 
-    from wbc.bench import build_case
+    from sims.bench.controllers import build_case
 
     ctrl, q0 = build_case(robot, "double_support_walking", "qp")
     st = ctrl.compute(q0, np.zeros(robot.nv)).status

@@ -63,7 +63,7 @@ Cost. Each step updates the geometry placements (C++, all shapes) and bounds eve
 distance from below, vectorised: each shape lies within a radius of a segment, so the
 world-aligned boxes around the swept segments, then (beyond 24 survivors) the segments'
 distance minus the radii, bound d; only pairs whose bound is below d_i call coal
-(``python -m wbc.collision_bench`` measures it). Distances in metres, accelerations in m/s².
+(``python -m sims.bench.collision`` measures it). Distances in metres, accelerations in m/s².
 
 References: B. Faverjon, P. Tournassoud, ICRA 1987 (the velocity damper
 ḋ ≥ −ξ (d − d_s)/(d_i − d_s)); O. Kanoun, F. Lamiraux, P.-B. Wieber, IEEE T-RO 2011.

@@ -247,7 +247,7 @@ class ProxSuiteBackend:
     """ProxSuite dense solver, one persistent ``proxqp.dense.QP`` per shape.
 
     Settings, chosen on the whole-body problems of this package (measured in
-    ``tests/test_qp.py`` and ``python -m wbc.bench``). The torque-space Hessian is badly
+    ``tests/test_qp.py`` and ``python -m sims.bench``). The torque-space Hessian is badly
     conditioned: in double support the 6 internal-force directions (null W) are curved only by
     the ε regulariser, ~1e-10 of the largest curvature once soft posture rows on light joints
     are in, and a tolerance-based solver must resolve them to agree with the closed form and

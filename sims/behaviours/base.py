@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from wbc.bench import CONTROL_STEP_BOUND_US
+from sims.bench import CONTROL_STEP_BOUND_US
 
 #: A contact counts as loaded in the plant when its measured normal force exceeds this (N).
 LOADED_N = 5.0

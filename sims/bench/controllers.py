@@ -1,4 +1,4 @@
-"""Per-step cost of the controllers on Talos: ``python -m wbc.bench [--json FILE] [--steps N]``.
+"""Per-step cost of the controllers on Talos: ``python -m sims.bench [--json FILE] [--steps N]``.
 
 Cases (double support, single support, a hand task, active CoP bounds, the walking task set),
 controllers (closed form; the QP on each back-end: soft, hard, back-end only) and what each
@@ -8,20 +8,16 @@ timed part covers are in docs/benchmark.md, "Cases and controllers".
 from __future__ import annotations
 
 import argparse
-import gc
 import json
-import os
-import platform
 import sys
-import time
 
 import numpy as np
 
-from .solvers import DIRECT_STATUSES
+from wbc.solvers import DIRECT_STATUSES
 
-#: the per-step bound of the QP issue (case (a), whole control step): median and p95, µs; the
-#: simulations' metrics.json say whether their controller stayed within it
-CONTROL_STEP_BOUND_US = {"median": 200.0, "p95": 300.0}
+from . import CONTROL_STEP_BOUND_US
+from .timing import machine_info, summary, time_steps, trajectory, write_json
+
 WEIGHTS = {"com": 1.0, "torso": 1.0, "swing": 1.0, "hand": 1.0, "posture": 1e-2}
 CASES = ("double_support", "single_support", "double_support_hand")
 #: η of every benchmarked QP. The benchmark's problems are fixed definitions, not the library's
@@ -34,50 +30,9 @@ SOFT_QP_CASES = ("double_support_walking",)
 BACKENDS = ("proxsuite", "osqp", "daqp")
 
 
-def _versions() -> dict:
-    from importlib import metadata
-
-    out = {}
-    for mod, dist in (("numpy", "numpy"), ("scipy", "scipy"), ("pinocchio", "pin"), ("proxsuite", "proxsuite"),
-                      ("osqp", "osqp"), ("daqp", "daqp"), ("qpsolvers", "qpsolvers")):
-        try:
-            out[mod] = metadata.version(dist)
-        except metadata.PackageNotFoundError:
-            try:
-                out[mod] = str(getattr(__import__(mod), "__version__", "?"))
-            except Exception:  # pragma: no cover - optional
-                out[mod] = None
-    return out
-
-
-def machine_info() -> dict:
-    cpu = platform.processor() or ""
-    try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                if line.startswith("model name"):
-                    cpu = line.split(":", 1)[1].strip()
-                    break
-    except OSError:
-        pass
-    try:
-        load = os.getloadavg()
-    except OSError:
-        load = None
-    return {
-        "cpu": cpu,
-        "cores": os.cpu_count(),
-        "platform": platform.platform(),
-        "python": sys.version.split()[0],
-        "packages": _versions(),
-        "blas_threads": os.environ.get("OPENBLAS_NUM_THREADS") or os.environ.get("OMP_NUM_THREADS"),
-        "load_average_at_start": load,
-    }
-
-
 def _single_support_state(robot, contact):
     """Half-sitting rolled about the support sole so that gravity passes through it."""
-    from .robot import roll_over_contact
+    from wbc.robot import roll_over_contact
 
     return roll_over_contact(robot, robot.q_reference(), contact.frame)
 
@@ -95,7 +50,7 @@ def build_case(robot, case: str, controller: str, backend: str = "proxsuite", ha
             raise wbc.WbcError(f"bench case {case!r} has soft QP tasks only (no closed form, no hard variant)")
         ctrl, q0 = _walking_case(robot, backend, shortcut)
         if controller == "inlined":
-            from .bench_floor import InlinedWalkingStep
+            from .floor import InlinedWalkingStep
 
             ctrl = InlinedWalkingStep(ctrl)
         return ctrl, q0
@@ -154,25 +109,8 @@ def _walking_case(robot, backend: str, shortcut: bool):
     return ctrl, q0
 
 
-def trajectory(robot, q0, steps: int, dt: float = 1e-3, amplitude: float = 0.02, seed: int = 0):
-    """Yield (q, v): every joint on a sinusoid of ``amplitude`` rad at 0.3–1 Hz about q0."""
-    rng = np.random.default_rng(seed)
-    nj = robot.nq - 7 if robot.floating_base else robot.nq
-    freq = rng.uniform(0.3, 1.0, nj)
-    phase = rng.uniform(0, 2 * np.pi, nj)
-    lo = robot.model.lowerPositionLimit[-nj:]
-    hi = robot.model.upperPositionLimit[-nj:]
-    for i in range(steps):
-        t = i * dt
-        q = q0.copy()
-        q[-nj:] = np.clip(q0[-nj:] + amplitude * np.sin(2 * np.pi * freq * t + phase), lo, hi)
-        v = np.zeros(robot.nv)
-        v[-nj:] = amplitude * 2 * np.pi * freq * np.cos(2 * np.pi * freq * t + phase)
-        yield q, v
-
-
 class CaseABaseline:
-    """The benchmark's case (a) with the ProxSuite QP (the case of the QP issue's bound), ready
+    """The benchmark's case (a) with the ProxSuite QP (the case of the control-step bound), ready
     to be timed again at any moment of a process: :meth:`measure` runs ``steps`` timed steps
     (after ``warmup``) and returns their median and p95 µs. The simulations time it just
     before and just after their control loop, so that their controller times can be read
@@ -191,41 +129,36 @@ class CaseABaseline:
 
 
 def run_controller(robot, ctrl, q0, steps: int, warmup: int) -> dict:
-    wall = []
+    """Time ``ctrl`` over ``steps`` steps (:func:`~sims.bench.timing.time_steps`): the whole
+    step's median, p95 and max, each timed part's median and p95 (``status.timings_us``), and
+    the fractions of steps that solved, fell back, relaxed or were answered directly."""
     parts: dict[str, list] = {}
-    ok = fallback = relaxed = direct = 0
+    count = {"ok": 0, "fallback": 0, "relaxed": 0, "direct": 0}
     iters = []
-    gc.collect()
-    for i, (q, v) in enumerate(trajectory(robot, q0, warmup + steps)):
-        t0 = time.perf_counter()
-        res = ctrl.compute(q, v)
-        t1 = time.perf_counter()
-        if i < warmup:
-            continue
-        wall.append((t1 - t0) * 1e6)
-        for key, val in res.status.timings_us.items():
-            parts.setdefault(key, []).append(val)
+
+    def record(res):
         st = res.status
-        ok += bool(st.ok)
-        fallback += bool(st.fallback)
-        relaxed += bool(st.relaxed)
-        direct += st.qp_status in DIRECT_STATUSES
+        for key, val in st.timings_us.items():
+            parts.setdefault(key, []).append(val)
+        count["ok"] += bool(st.ok)
+        count["fallback"] += bool(st.fallback)
+        count["relaxed"] += bool(st.relaxed)
+        count["direct"] += st.qp_status in DIRECT_STATUSES
         iters.append(st.iterations)
         if not np.all(np.isfinite(res.tau)):
             raise RuntimeError(f"non-finite torque from {ctrl.solver_name}")
-    w = np.asarray(wall)
+
+    w = time_steps(robot, ctrl, q0, steps, warmup, record)
     return {
-        "median_us": float(np.median(w)),
-        "p95_us": float(np.percentile(w, 95)),
+        **summary(w),
         "max_us": float(w.max()),
-        "parts": {k: {"median_us": float(np.median(v)), "p95_us": float(np.percentile(v, 95))}
-                  for k, v in parts.items() if k != "total"},
+        "parts": {k: summary(v) for k, v in parts.items() if k != "total"},
         "steps": steps,
-        "ok_fraction": ok / steps,
-        "fallback_steps": fallback,
-        "relaxed_steps": relaxed,
+        "ok_fraction": count["ok"] / steps,
+        "fallback_steps": count["fallback"],
+        "relaxed_steps": count["relaxed"],
         "median_iterations": float(np.median(iters)),
-        "direct_fraction": direct / steps,
+        "direct_fraction": count["direct"] / steps,
     }
 
 
@@ -242,7 +175,7 @@ def run(steps: int = 2000, warmup: int = 200, cases=CASES, backends=BACKENDS, ha
         soft_only = case in SOFT_QP_CASES
         variants = [] if soft_only else [("closed_form", "closed_form", None, False, True)]
         variants += [(f"qp_{b}", "qp", b, False, True) for b in backends]
-        if soft_only:  # the same step written out by hand (wbc.bench_floor): pure Python's floor
+        if soft_only:  # the same step written out by hand (sims.bench.floor): pure Python's floor
             variants.append(("inlined_floor", "inlined", None, False, True))
         if hard_variant and not soft_only:
             variants += [(f"qp_{b}_hard", "qp", b, True, True) for b in backends]
@@ -298,7 +231,7 @@ def markdown_table(result: dict) -> str:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m wbc.bench", description=__doc__.split("\n")[0])
+    ap = argparse.ArgumentParser(prog="python -m sims.bench", description=__doc__.split("\n")[0])
     ap.add_argument("--json", metavar="FILE", help="write the results as JSON")
     ap.add_argument("--steps", type=int, default=2000, help="timed steps per controller (default 2000)")
     ap.add_argument("--warmup", type=int, default=200, help="untimed steps first (default 200)")
@@ -327,12 +260,8 @@ def main(argv=None) -> int:
     return 0
 
 
-def write_json(path: str, result: dict) -> None:
-    """Write a benchmark's result to ``path`` (its folder created) and say so."""
-    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-    with open(path, "w") as f:
-        json.dump(result, f, indent=1)
-    print(f"wrote {path}")
+__all__ = ["CONTROL_STEP_BOUND_US", "CaseABaseline", "build_case", "run_controller", "run", "machine_info", "trajectory",
+           "write_json", "main"]
 
 
 if __name__ == "__main__":

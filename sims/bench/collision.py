@@ -1,6 +1,6 @@
-"""Per-step cost of collision avoidance: ``python -m wbc.collision_bench [--json FILE]``.
+"""Per-step cost of collision avoidance: ``python -m sims.bench.collision [--json FILE]``.
 
-The benchmark's ``double_support_hand`` case (:func:`wbc.bench.build_case`: Talos, both feet,
+The benchmark's ``double_support_hand`` case (:func:`sims.bench.controllers.build_case`: Talos, both feet,
 CoM + torso + right hand + posture, ProxSuite QP) on its slowly varying trajectory, timed with
 and without a :class:`~wbc.collision.CollisionAvoidance`, round-robin in one run:
 
@@ -24,14 +24,13 @@ mean number of pairs within d_i, and the ratios of the step to ``none``'s median
 from __future__ import annotations
 
 import argparse
-import gc
 import sys
-import time
 
 import numpy as np
 import pinocchio as pin
 
-from .bench import build_case, machine_info, trajectory, write_json
+from .controllers import build_case
+from .timing import machine_info, summary, time_steps, write_json
 
 LINKS = [f"{side}_{i}_link" for side in ("leg_left", "leg_right") for i in (3, 4, 6)]
 LINKS += [f"{side}_{i}_link" for side in ("arm_left", "arm_right") for i in (3, 4, 5)]
@@ -44,7 +43,7 @@ SELF_PAIRS = [("gripper_left_base_link", "torso_2_link"), ("gripper_right_base_l
 def ladder(distance: float, rungs: int = 10, spacing: float = 0.25):
     """Cylinder rungs (radius 2 cm, 0.5 m wide) every ``spacing`` m from 0.1 m up, at x =
     ``distance``, and two box rails at y = ±0.3 m."""
-    from .collision import Obstacle
+    from wbc.collision import Obstacle
 
     across = pin.SE3(pin.rpy.rpyToMatrix(np.pi / 2, 0, 0), np.zeros(3))
     obs = []
@@ -58,7 +57,7 @@ def ladder(distance: float, rungs: int = 10, spacing: float = 0.25):
 
 
 def collision_object(robot, variant: str):
-    from .collision import CollisionAvoidance, fitted_capsules, urdf_shapes
+    from wbc.collision import CollisionAvoidance, fitted_capsules, urdf_shapes
 
     robot.update(robot.q_reference(), np.zeros(robot.nv))
     pelvis_x = robot.frame_placement("base_link").translation[0]
@@ -80,25 +79,20 @@ def run_variant(robot, variant: str, steps: int, warmup: int) -> dict:
     if variant != "none":
         ca = collision_object(robot, variant)
         ctrl.collisions = ca
-    wall, coll, near = [], [], []
-    fails = 0
-    gc.collect()
-    for i, (q, v) in enumerate(trajectory(robot, q0, warmup + steps)):
-        t0 = time.perf_counter()
-        res = ctrl.compute(q, v)
-        t1 = time.perf_counter()
-        if i < warmup:
-            continue
-        wall.append((t1 - t0) * 1e6)
-        fails += not res.status.ok
+    coll, near = [], []
+    fails = [0]
+
+    def record(res):
+        fails[0] += not res.status.ok
         if ca is not None:
             coll.append(ca.last_compute_us)
             near.append(len(ca.last_pairs))
-    w = np.asarray(wall)
-    out = {"median_us": float(np.median(w)), "p95_us": float(np.percentile(w, 95)), "steps": steps, "failed_steps": fails}
+
+    w = time_steps(robot, ctrl, q0, steps, warmup, record)
+    out = {**summary(w), "steps": steps, "failed_steps": fails[0]}
     if ca is not None:
-        c = np.asarray(coll)
-        out.update({"collision_median_us": float(np.median(c)), "collision_p95_us": float(np.percentile(c, 95)),
+        c = summary(coll)
+        out.update({"collision_median_us": c["median_us"], "collision_p95_us": c["p95_us"],
                     "pairs": len(ca.pairs), "mean_pairs_within_di": float(np.mean(near))})
     return out
 
@@ -134,7 +128,7 @@ def format_table(result: dict) -> str:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m wbc.collision_bench", description=__doc__.split("\n")[0])
+    ap = argparse.ArgumentParser(prog="python -m sims.bench.collision", description=__doc__.split("\n")[0])
     ap.add_argument("--steps", type=int, default=1000)
     ap.add_argument("--warmup", type=int, default=100)
     ap.add_argument("--repeat", type=int, default=3)

@@ -15,7 +15,7 @@ calls it needs:
     the check that no contact condition and no torque bound is active.
 
 It answers only the steps where no inequality is active (``status.ok`` False otherwise: the
-controller would then try its last active set or call ProxSuite). ``python -m wbc.bench
+controller would then try its last active set or call ProxSuite). ``python -m sims.bench
 --cases double_support_walking`` times it as ``inlined_floor`` beside the controller: what
 any Python implementation of this step costs at least on the machine, and so how much of
 the controller's time is its generality.
@@ -29,10 +29,10 @@ from scipy.linalg.lapack import dpotrf as _dpotrf
 from scipy.linalg.lapack import dpotrs as _dpotrs
 from scipy.linalg.lapack import dtrtri as _dtrtri
 
-from .exceptions import WbcError
-from .formulation import contact_inequalities
-from .result import ControlResult, ControlStatus
-from .robot import _symmetrize_from_upper
+from wbc.exceptions import WbcError
+from wbc.formulation import contact_inequalities
+from wbc.result import ControlResult, ControlStatus
+from wbc.robot import _symmetrize_from_upper
 
 #: the task names of the benchmark's ``double_support_walking`` case, in order
 WALKING_TASKS = ("com", "pelvis", "torso", "head", "posture", "arms", "foot_moments", "foot_shear")
