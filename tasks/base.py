@@ -1,18 +1,13 @@
-"""Operational-space tasks at the acceleration level (§III-A).
+"""Operational-space tasks at the acceleration level (§III-A): the interfaces.
 
-A motion task is a coordinate x with ẋ = J q̇ (13) and a desired acceleration f* of (21):
-
-    f* = ẍ_ref + K_d (ẋ_ref − ẋ) + K_p (x_ref − x)          (PD with feed-forward),
-
-so that, with ẍ = J q̈ + J̇q̇, achieving the task means  J q̈ = f* − J̇q̇.  Subclasses implement
-``error``/``velocity``/``jacobian``/``drift`` for their coordinate; the base class turns them
-into (J, J̇q̇, f*) once (``compute``), or gives the formulation (J, J̇q̇, e) (``pd_terms``) so
-that it evaluates the PD law for every task's rows at once. Tasks stack by concatenation
-(§III-A); each carries a ``priority`` (0 first) and a ``weight`` used by the QP, and
-``hard=True`` makes it an equality there.
-
-A force task (:class:`ForceTask`) asks instead for values of contact-force components:
-G f_c = target.
+A motion task is a coordinate x with ẋ = J q̇ (13) and a desired acceleration f* of (21),
+f* = ẍ_ref + K_d (ẋ_ref − ẋ) + K_p (x_ref ⊖ x), so that achieving it means J q̈ = f* − J̇q̇.
+Subclasses give ``error``, ``jacobian`` and ``drift`` (J̇q̇); the class attribute ``pd_law``
+says how the formulation reads the task: True, (J, J̇q̇, e) from :meth:`MotionTask.pd_terms`
+and the law (21) evaluated once for every such task's rows; False, (J, J̇q̇, f*) from
+:meth:`MotionTask.compute` (a task with its own law). A force task (:class:`ForceTask`) asks
+for values of contact-force components, G f_c = target. Each task has a ``priority`` (0
+first), a ``weight`` (the QP's soft tasks) and ``hard`` (an equality). docs/extending.md.
 """
 
 from __future__ import annotations
@@ -51,6 +46,8 @@ class Task:
     """Base of every task: a name, a priority level and a weight."""
 
     is_force_task = False
+    #: how the formulation obtains a motion task's (J, J̇q̇, f*) (see :class:`MotionTask`)
+    pd_law = False
 
     def __init__(self, name: str, dim: int, *, weight: float = 1.0, priority: int = 0, hard: bool = False):
         if dim <= 0:
@@ -73,7 +70,24 @@ class Task:
 
 
 class MotionTask(Task):
-    """A task on a coordinate x of the robot; gives (J, J̇q̇, f*) at the current state."""
+    """A task on a coordinate x of the robot; gives (J, J̇q̇, f*) at the current state.
+
+    ``pd_law`` (class attribute, default True): the formulation reads :meth:`pd_terms`
+    (J, J̇q̇, e) and evaluates f* = ẍ_ref + K_d(ẋ_ref − J q̇) + K_p e (21) itself, for the rows
+    of every such task at once, with this task's ``kp``, ``kd``, ``vel_ref``, ``acc_ref``.
+    False: it calls :meth:`compute` for (J, J̇q̇, f*), f* being the task's own. A subclass that
+    defines one of ``law_methods`` (the methods its f* is made of) in its own body has its own
+    law: it gets ``pd_law = False`` unless its body declares ``pd_law`` itself.
+    """
+
+    pd_law = True
+    law_methods: tuple = ("compute", "desired_acceleration")
+
+    def __init_subclass__(cls, **kwargs):
+        super().__init_subclass__(**kwargs)
+        own = vars(cls)
+        if "pd_law" not in own and any(m in own for m in cls.law_methods):
+            cls.pd_law = False
 
     def __init__(self, name: str, dim: int, *, kp=100.0, kd=None, **kwargs):
         super().__init__(name, dim, **kwargs)
@@ -115,48 +129,9 @@ class MotionTask(Task):
         return J, self.drift(robot), self.desired_acceleration(robot, J)
 
     def pd_terms(self, robot):
-        """(J, J̇q̇, e) such that :meth:`compute` is (J, J̇q̇, ẍ_ref + K_d(ẋ_ref − J q̇) + K_p e),
-        or None when this task's f* is not that law (a subclass with its own ``compute``,
-        ``desired_acceleration`` or ``velocity``).
-
-        The formulation evaluates the PD law (21) once for the rows of every task that gives
-        its terms (one product J q̇ for all of them), instead of once per task; it calls
-        :meth:`compute` for the others. Called only after ``robot.update``."""
-        if not pd_stackable(type(self)):
-            return None
+        """(J, J̇q̇, e) of the law (21), read by the formulation when ``pd_law`` is True (after
+        ``robot.update``): :meth:`compute` is then (J, J̇q̇, ẍ_ref + K_d(ẋ_ref − J q̇) + K_p e)."""
         return self.jacobian(robot), self.drift(robot), self.error(robot)
-
-
-#: compute() implementations equal to the PD law of pd_terms(), with the methods a subclass
-#: must not override for that to stay true (see :func:`pd_stackable`)
-_PD_COMPUTES: dict = {}
-_PD_STACKABLE: dict = {}
-
-
-def register_pd_compute(cls, *keep: str) -> None:
-    """Declare that ``cls.compute`` returns (J, J̇q̇, PD law) for ``cls.pd_terms``'s terms as long
-    as ``desired_acceleration`` and the methods named in ``keep`` are ``cls``'s own."""
-    _PD_COMPUTES[cls.__dict__["compute"]] = (cls, ("desired_acceleration", *keep))
-    _PD_STACKABLE.clear()
-
-
-def pd_stackable(cls) -> bool:
-    """Whether the tasks of class ``cls`` may have their f* evaluated by the stacked PD law
-    (checked once per class): its ``compute`` is a registered one, and neither ``pd_terms`` nor
-    any method that law relies on is overridden below the class that registered it."""
-    ok = _PD_STACKABLE.get(cls)
-    if ok is None:
-        entry = _PD_COMPUTES.get(cls.compute)
-        ok = False
-        if entry is not None:
-            base, keep = entry
-            owner = next((k for k in cls.__mro__ if "pd_terms" in k.__dict__), None)
-            ok = owner is not None and issubclass(base, owner) and all(getattr(cls, m) is getattr(base, m) for m in keep)
-        _PD_STACKABLE[cls] = ok
-    return ok
-
-
-register_pd_compute(MotionTask)  # compute and pd_terms read the same jacobian/drift/error
 
 
 class ForceTask(Task):

@@ -13,7 +13,7 @@ import pinocchio as pin
 from wbc.exceptions import DimensionError
 from wbc.robot import WORLD_ALIGNED
 
-from .base import MotionTask, _vec, pd_stackable, register_pd_compute
+from .base import MotionTask, _vec
 
 
 def _rotation(value) -> np.ndarray:
@@ -23,10 +23,6 @@ def _rotation(value) -> np.ndarray:
     if R.shape != (3, 3):
         raise DimensionError(f"orientation must be a 3x3 rotation or an (x, y, z, w) quaternion, got shape {R.shape}")
     return R
-
-
-#: per _FrameTask subclass: whether it keeps _FrameTask's own jacobian and drift
-_PLAIN: dict = {}
 
 
 class _FrameTask(MotionTask):
@@ -52,44 +48,13 @@ class _FrameTask(MotionTask):
             self.target = robot.frame_placement(self._frame(robot)).copy()
         return self.target
 
-    def _jacobian_drift(self, robot):
-        """(J, J̇q̇) with one Jacobian and one acceleration query (world-aligned), or None for a
-        subclass with its own ``jacobian`` or ``drift`` (its own coordinate)."""
-        plain = _PLAIN.get(type(self))
-        if plain is None:
-            cls = type(self)
-            plain = _PLAIN[cls] = cls.jacobian is _FrameTask.jacobian and cls.drift is _FrameTask.drift
-        if not plain:
-            return None
-        fid = self._fid if self._fid is not None else self._frame(robot)
-        J = robot.frame_jacobian(fid, WORLD_ALIGNED)
-        a = robot.frame_drift(fid, WORLD_ALIGNED)
-        if self.dim != 6:
-            J = J[self._rows]
-            a = a[self._rows]
-        return J, a
-
-    def compute(self, robot):
-        """(J, J̇q̇, f*) with one Jacobian and one acceleration query (world-aligned)."""
-        Ja = self._jacobian_drift(robot)
-        if Ja is None:
-            return super().compute(robot)
-        return Ja[0], Ja[1], self.desired_acceleration(robot, Ja[0])
-
-    def pd_terms(self, robot):
-        """(J, J̇q̇, e) of :meth:`compute` (see :meth:`MotionTask.pd_terms`)."""
-        if not pd_stackable(type(self)):
-            return None
-        Ja = self._jacobian_drift(robot)
-        if Ja is None:
-            return super().pd_terms(robot)
-        return Ja[0], Ja[1], self.error(robot)
-
     def jacobian(self, robot):
-        return robot.frame_jacobian(self._frame(robot), WORLD_ALIGNED)[self._rows]
+        fid = self._fid if self._fid is not None else self._frame(robot)
+        return robot.frame_jacobian(fid, WORLD_ALIGNED)[self._rows]  # a slice: a view
 
     def drift(self, robot):
-        return robot.frame_drift(self._frame(robot), WORLD_ALIGNED)[self._rows]
+        fid = self._fid if self._fid is not None else self._frame(robot)
+        return robot.frame_drift(fid, WORLD_ALIGNED)[self._rows]
 
     def _pos_error(self, robot):
         return self._ensure_target(robot).translation - robot.frame_placement(self._frame(robot)).translation
@@ -98,8 +63,6 @@ class _FrameTask(MotionTask):
         R = robot.frame_placement(self._fid if self._fid is not None else self._frame(robot)).rotation
         return pin.log3(self._ensure_target(robot).rotation @ R.T)
 
-
-register_pd_compute(_FrameTask)
 
 
 class FramePositionTask(_FrameTask):

@@ -6,7 +6,7 @@ import numpy as np
 
 from wbc.exceptions import UnknownFrameError
 
-from .base import MotionTask, _vec, pd_stackable, register_pd_compute
+from .base import MotionTask, _vec
 
 
 class PostureTask(MotionTask):
@@ -15,6 +15,11 @@ class PostureTask(MotionTask):
     ``joints``: joint names (default all actuated joints). ``target``: a full configuration q
     (nq) from which the joints' values are read, e.g. ``robot.q_reference("half_sitting")``.
     """
+
+    # its compute reads ẋ from velocity() (the joint rates, equal to J q̇ for J's rows of the
+    # identity): the law (21) of pd_terms, unless a subclass redefines velocity
+    pd_law = True
+    law_methods = (*MotionTask.law_methods, "velocity")
 
     def __init__(self, robot, target=None, *, joints=None, name: str = "posture", kp=10.0, **kwargs):
         names = list(joints) if joints is not None else list(robot.actuated_joint_names)
@@ -63,12 +68,6 @@ class PostureTask(MotionTask):
         """(J, J̇q̇ = 0, f*), with q̇ read from the joints (no product with the constant J)."""
         return self._J, self._zero, self.desired_acceleration(robot)
 
-    def pd_terms(self, robot):
-        """(J, 0, e) of :meth:`compute`: J's rows of the identity make J q̇ the joint rates exactly."""
-        return (self._J, self._zero, self.error(robot)) if pd_stackable(type(self)) else None
-
-
-register_pd_compute(PostureTask, "velocity")
 
 
 def _as_slice(idx: np.ndarray):

@@ -9,7 +9,6 @@ import pytest
 import wbc
 from contacts import foot_contact
 from tasks import ComTask, FrameOrientationTask, FramePoseTask, FramePositionTask, PostureTask
-from tasks.base import pd_stackable
 from wbc.formulation import build_problem
 
 
@@ -60,7 +59,7 @@ def test_stacked_pd_law_equals_each_tasks_compute(robot):
     ]
     tasks[0].set_target(robot.com + 0.01, np.array([0.1, -0.2, 0.0]), np.array([0.3, 0.1, 0.0]))
     tasks[2].set_target(pose_target, np.arange(6) * 0.1, np.arange(6) * -0.2)
-    stackable = {t.name: pd_stackable(type(t)) for t in tasks}
+    stackable = {t.name: t.pd_law for t in tasks}
     assert stackable == {"com": True, "torso_2_link": True, "pose": True, "head_2_link": True, "some_joints": True,
                          "damped": False, "scaled_pose": True, "scaled_posture": False}
     contacts = [foot_contact(robot, "left")]
@@ -76,8 +75,16 @@ def test_stacked_pd_law_equals_each_tasks_compute(robot):
         np.testing.assert_allclose(rows.r, f_star - drift - J @ prob.cd.qdd0, rtol=1e-10, atol=1e-10)
 
 
-def test_pd_terms_none_for_a_task_with_its_own_law(robot):
-    robot.update(robot.q_reference(), np.zeros(robot.nv))
-    task = DampedOnly("gripper_right_base_link", np.zeros(3))
-    assert task.pd_terms(robot) is None
-    assert ScaledVelocityPosture(robot).pd_terms(robot) is None
+def test_a_task_with_its_own_law_declares_no_pd_law(robot):
+    """Redefining a method of the law (``law_methods``) turns ``pd_law`` off unless the class
+    declares it; a declaration wins."""
+    assert not DampedOnly.pd_law and not ScaledVelocityPosture.pd_law
+    assert OffsetJacobianPose.pd_law and PostureTask.pd_law
+
+    class DeclaredPD(FramePositionTask):
+        pd_law = True
+
+        def desired_acceleration(self, robot, J=None):
+            return super().desired_acceleration(robot, J)
+
+    assert DeclaredPD.pd_law

@@ -150,9 +150,9 @@ def task_terms(robot, contacts, tasks) -> TaskTerms:
     controller's order, for the force tasks' G).
 
     The motion tasks' f* of (21), ẍ_ref + K_d(ẋ_ref − J q̇) + K_p e, is evaluated once for all
-    their rows (one product J q̇) from each task's ``pd_terms`` (J, J̇q̇, e); a task whose
-    ``pd_terms`` is None (its own law) gives its ``compute`` f*, entering the same expression
-    with zero gains."""
+    their rows (one product J q̇) from the ``pd_terms`` (J, J̇q̇, e) of each task whose ``pd_law``
+    is True; any other task gives its ``compute`` f*, entering the same expression with zero
+    gains."""
     force, mtasks, ftasks = [], [], []
     Js, drifts = [], []
     kps, kds, errs, vrefs, arefs = [], [], [], [], []  # the PD law's terms, per task (see below)
@@ -162,14 +162,13 @@ def task_terms(robot, contacts, tasks) -> TaskTerms:
             ftasks.append(task)
             continue
         mtasks.append(task)
-        terms = task.pd_terms(robot) if hasattr(task, "pd_terms") else None
-        if terms is None:  # a task with its own f*: the law below with K = 0, ẍ_ref = f*
+        if task.pd_law:
+            J, drift, e = task.pd_terms(robot)
+            kps.append(task.kp), kds.append(task.kd), errs.append(e), vrefs.append(task.vel_ref), arefs.append(task.acc_ref)
+        else:  # a task with its own f*: the law below with K = 0, ẍ_ref = f*
             J, drift, f_star = task.compute(robot)
             zero = np.zeros(len(f_star))
             kps.append(zero), kds.append(zero), errs.append(zero), vrefs.append(zero), arefs.append(f_star)
-        else:
-            J, drift, e = terms
-            kps.append(task.kp), kds.append(task.kd), errs.append(e), vrefs.append(task.vel_ref), arefs.append(task.acc_ref)
         Js.append(J)
         drifts.append(drift)
     J_m = d_m = fs_m = G_f = t_f = None
