@@ -179,7 +179,7 @@ def _drive(robot, ca, targets, steps, *, q=None, ok_every_step=True, collisions=
     robot.update(q, v)
     tasks = [ComTask(robot.com.copy(), kp=50.0), PostureTask(robot, q, kp=10.0, weight=1e-2)]
     tasks += [FramePositionTask(frame, target, name=f"reach_{frame}", kp=100.0, weight=1.0) for frame, target in targets.items()]
-    ctrl = wbc.QPController(robot, contacts, tasks, collisions=ca if collisions else None)
+    ctrl = wbc.QPController(robot, contacts, tasks, limits=[ca] if collisions else [])
     history, statuses = [], []
     for _ in range(steps):
         res = ctrl.compute(q, v)
@@ -254,7 +254,7 @@ def test_the_controller_meets_the_damper_at_the_state_it_was_given(robot):
                             [Obstacle.box("obstacle", (0.1, 0.6, 1.0), p + np.array([0.14, 0.0, 0.0]))])
     contacts = [foot_contact(robot, "left"), foot_contact(robot, "right")]
     tasks = [ComTask(robot.com.copy(), kp=50.0), FramePositionTask(LEFT_HAND, p + np.array([0.3, 0, 0]), kp=100.0)]
-    res = wbc.QPController(robot, contacts, tasks, collisions=ca).compute(q, v)
+    res = wbc.QPController(robot, contacts, tasks, limits=[ca]).compute(q, v)
     assert res.status.ok
     robot.update(q, v, force=True)
     (pd,) = ca.compute()
@@ -280,7 +280,7 @@ def test_a_pair_that_starts_inside_the_security_distance_is_pushed_out(robot, d_
     # at rest, the push asks exactly d̈ = a_push (the task pulls in, so the row binds)
     contacts = [foot_contact(robot, "left"), foot_contact(robot, "right")]
     pull = [ComTask(robot.com.copy(), kp=50.0), FramePositionTask(LEFT_HAND, p + np.array([0.4, 0, 0]), kp=100.0)]
-    res = wbc.QPController(robot, contacts, pull, collisions=ca).compute(robot.q_reference(), np.zeros(robot.nv))
+    res = wbc.QPController(robot, contacts, pull, limits=[ca]).compute(robot.q_reference(), np.zeros(robot.nv))
     (pd,) = ca.last_pairs
     assert pd.jacobian @ res.qdd + pd.drift == pytest.approx(ca.max_push_acceleration, rel=1e-6)
     dist, statuses = _drive(robot, ca, {LEFT_HAND: p + np.array([0.4, 0.0, 0.0])}, 600)
@@ -318,7 +318,7 @@ def test_an_unreachable_push_out_is_relaxed_not_infeasible(robot):
     ca = CollisionAvoidance(robot, foot, [Obstacle.ground(height=ground_z)])
     assert ca.distances()[("leg_left_6_link_0", "ground")] == pytest.approx(-0.01, abs=5e-4)
     tasks = [ComTask(robot.com.copy(), kp=50.0), PostureTask(robot, q, kp=10.0, weight=1e-2)]
-    res = wbc.QPController(robot, contacts, tasks, collisions=ca).compute(q, v)
+    res = wbc.QPController(robot, contacts, tasks, limits=[ca]).compute(q, v)
     assert res.status.relaxed and not res.status.fallback and not res.status.ok
     assert "leg_left_6_link_0-ground" in res.status.message
     assert np.all(np.isfinite(res.tau))
@@ -334,7 +334,7 @@ def test_far_pairs_give_no_rows_and_the_same_torque(robot):
     contacts = [foot_contact(robot, "left"), foot_contact(robot, "right")]
     tasks = [ComTask(robot.com.copy(), kp=50.0), PostureTask(robot, robot.q_reference(), kp=10.0, weight=1e-2)]
     ca = CollisionAvoidance(robot, [Sphere(LEFT_HAND, (0, 0, 0), 0.06)], [Obstacle.box("far", (0.1, 0.1, 0.1), (3.0, 0, 1))])
-    with_ca = wbc.QPController(robot, contacts, tasks, collisions=ca).compute(q, v)
+    with_ca = wbc.QPController(robot, contacts, tasks, limits=[ca]).compute(q, v)
     without = wbc.QPController(robot, contacts, tasks).compute(q, v)
     assert ca.last_pairs == [] and ca.min_distance == math.inf
     assert np.array_equal(with_ca.tau, without.tau)
@@ -372,14 +372,14 @@ def test_bad_input_gives_clear_errors(robot):
     with pytest.raises(wbc.UnknownFrameError, match="leg_left_7_link"):
         urdf_shapes(robot, links=["leg_left_7_link"])
     with pytest.raises(wbc.WbcError, match="QPController"):
-        wbc.ClosedFormController(robot, [], [], collisions=CollisionAvoidance(robot, [hand], [wall]))
+        wbc.ClosedFormController(robot, [], [], limits=[CollisionAvoidance(robot, [hand], [wall])])
     with pytest.raises(wbc.WbcError, match="CollisionAvoidance"):
-        wbc.QPController(robot, [], [], collisions=[hand])
+        wbc.QPController(robot, [], [], limits=[hand])
     empty = CollisionAvoidance(robot, [hand], [])  # no pair: harmless, no rows
     assert empty.compute() == [] and empty.acceleration_rows()[0].shape == (0, robot.nv)
     other = wbc.load_robot("talos")
     with pytest.raises(wbc.WbcError, match="another Robot"):
-        wbc.QPController(other, [], [], collisions=CollisionAvoidance(robot, [hand], [wall]))
+        wbc.QPController(other, [], [], limits=[CollisionAvoidance(robot, [hand], [wall])])
 
 
 def test_fitted_capsules_contain_the_collision_geometry(robot):
@@ -464,7 +464,7 @@ def test_in_pybullet_the_gripper_never_touches_the_wall(robot):
         contacts = [foot_contact(robot, "left"), foot_contact(robot, "right")]
         tasks = [ComTask(robot.com.copy(), kp=50.0), PostureTask(robot, q, kp=10.0, weight=1e-2),
                  FramePositionTask(LEFT_HAND, p + np.array([0.4, 0, 0]), kp=100.0)]
-        ctrl = wbc.QPController(robot, contacts, tasks, collisions=ca if avoid else None)
+        ctrl = wbc.QPController(robot, contacts, tasks, limits=[ca] if avoid else [])
         d, touched = [], 0
         for _ in range(steps):
             res = ctrl.compute(*plant.state())

@@ -474,9 +474,9 @@ def test_level_regularization_is_the_closed_form_for_hard_tasks(robot):
 
 
 def test_joint_limits_bound_the_acceleration(robot):
-    """``joint_limits=True``: a joint 0.01 rad below its upper limit, at rest, with a posture task
-    pulling it 0.5 rad beyond, may accelerate at most 2 (q_max − q)/h² toward it (h =
-    ``limit_horizon``, :func:`wbc.qp.position_limit_accelerations` at q̇ = 0); without the option
+    """``JointLimits(horizon=h)``: a joint 0.01 rad below its upper limit, at rest, with a posture task
+    pulling it 0.5 rad beyond, may accelerate at most 2 (q_max − q)/h² toward it
+    (:func:`wbc.limits.position_limit_accelerations` at q̇ = 0); without the limit
     it is not bounded."""
     contacts = [foot_contact(robot, "left"), foot_contact(robot, "right")]
     j = robot.model.getJointId("arm_left_4_joint")
@@ -491,7 +491,7 @@ def test_joint_limits_bound_the_acceleration(robot):
     tasks = [PostureTask(robot, target, joints=["arm_left_4_joint"], kp=100.0, weight=1.0)]
     h = 0.05
     free = wbc.QPController(robot, contacts, tasks).compute(q, v)
-    lim = wbc.QPController(robot, contacts, tasks, joint_limits=True, limit_horizon=h).compute(q, v)
+    lim = wbc.QPController(robot, contacts, tasks, limits=[wbc.JointLimits(horizon=h)]).compute(q, v)
     bound = 2 * (qmax - q[iq]) / h**2
     assert free.qdd[iv] > bound + 1.0  # the posture wants more than the limit allows
     assert lim.status.ok and lim.qdd[iv] <= bound + 1e-6
@@ -504,7 +504,7 @@ def _limit_approach(robot, bound_fn=None, steps=600, d0=0.3):
     rad beyond; returns the largest q − q_max reached."""
     import pinocchio as pin
 
-    import wbc.qp as wqp
+    import wbc.limits as wqp
 
     contacts = [foot_contact(robot, "left"), foot_contact(robot, "right")]
     j = robot.model.getJointId("arm_left_4_joint")
@@ -521,7 +521,7 @@ def _limit_approach(robot, bound_fn=None, steps=600, d0=0.3):
     if bound_fn is not None:
         wqp.position_limit_accelerations = bound_fn
     try:
-        ctrl = wbc.QPController(robot, contacts, tasks, joint_limits=True, limit_horizon=0.05)
+        ctrl = wbc.QPController(robot, contacts, tasks, limits=[wbc.JointLimits(horizon=0.05)])
         worst = -np.inf
         for _ in range(steps):
             res = ctrl.compute(q, v)
@@ -537,7 +537,7 @@ def _limit_approach(robot, bound_fn=None, steps=600, d0=0.3):
 def test_joint_limit_bound_never_lets_the_joint_overshoot(robot):
     """Closed loop on the model itself: the joint pulled 0.5 rad beyond its limit from 0.3 rad
     below comes to rest at the limit without crossing it (the critically damped bound of
-    :func:`wbc.qp.position_limit_accelerations`; 1e-6 rad allows for the 1 ms discretisation).
+    :func:`wbc.limits.position_limit_accelerations`; 1e-6 rad allows for the 1 ms discretisation).
     The end-point bound q(h) ≤ q_max, i.e. the same spring with damping ratio 1/√2, overshoots by
     ~e^{−π} of the 0.3 rad (measured 9 mrad): the check tells the two apart."""
     assert _limit_approach(robot) < 1e-6
@@ -569,7 +569,7 @@ def test_joint_limits_two_sided_with_every_backend(robot, solver):
         dofs[name] = (iv, side, 2 * ((hi if side == "upper" else lo) - q[iq]) / 0.05**2)
     robot.update(q, v)
     tasks = [ComTask(robot.com.copy(), kp=50.0), PostureTask(robot, target, kp=100.0, weight=1e-2)]
-    ctrl = wbc.QPController(robot, contacts, tasks, solver=solver, joint_limits=True, limit_horizon=0.05)
+    ctrl = wbc.QPController(robot, contacts, tasks, solver=solver, limits=[wbc.JointLimits(horizon=0.05)])
     res = ctrl.compute(q, v)
     assert res.status.ok, res.status.message
     for name, (iv, side, bound) in dofs.items():
@@ -577,7 +577,7 @@ def test_joint_limits_two_sided_with_every_backend(robot, solver):
             assert res.qdd[iv] <= bound + 1e-4 * abs(bound) and res.qdd[iv] == pytest.approx(bound, rel=1e-3)
         else:
             assert res.qdd[iv] >= bound - 1e-4 * abs(bound) and res.qdd[iv] == pytest.approx(bound, rel=1e-3)
-    ref = wbc.QPController(robot, contacts, tasks, solver="daqp", joint_limits=True, limit_horizon=0.05).compute(q, v)
+    ref = wbc.QPController(robot, contacts, tasks, solver="daqp", limits=[wbc.JointLimits(horizon=0.05)]).compute(q, v)
     if solver == "osqp":  # ADMM resolves the motion, not the near-flat internal-force directions
         assert np.linalg.norm(res.qdd - ref.qdd) < 1e-3 * np.linalg.norm(ref.qdd)
     else:
@@ -1004,7 +1004,7 @@ def test_inconsistent_contact_bounds_are_diagnosed(robot):
 
 
 def test_velocity_limits_bound_the_acceleration(robot):
-    """``velocity_limits=True``: a joint moving 0.05 rad/s below its velocity limit (toward it,
+    """``VelocityLimits(horizon=h)``: a joint moving 0.05 rad/s below its velocity limit (toward it,
     then away from the other bound) may accelerate at most (q̇_max − q̇)/h toward it; a posture
     task pulling hard meets that bound; without the option the acceleration is larger."""
     contacts = [foot_contact(robot, "left"), foot_contact(robot, "right")]
@@ -1021,7 +1021,7 @@ def test_velocity_limits_bound_the_acceleration(robot):
         target[iq] += sign * 1.0
         tasks = [ComTask(robot.com.copy(), kp=50.0), PostureTask(robot, target, joints=[name], kp=400.0, kd=0.0, weight=1.0)]
         free = wbc.QPController(robot, contacts, tasks).compute(q, v)
-        lim = wbc.QPController(robot, contacts, tasks, velocity_limits=True, limit_horizon=h).compute(q, v)
+        lim = wbc.QPController(robot, contacts, tasks, limits=[wbc.VelocityLimits(horizon=h)]).compute(q, v)
         bound = 0.05 / h  # (q̇_max − |q̇|)/h toward the bound
         assert sign * free.qdd[iv] > bound + 1.0, (name, free.qdd[iv])
         assert lim.status.ok, lim.status.message

@@ -145,18 +145,18 @@ class ClosedFormController(Controller):
         Y₀ᵀ(r₀ − Y₀τ) with λ = δ ‖Y₀‖²_F / rows (default 1e-4: with 1e-3 the standing robot's
         arms, after a 100 N push, came to rest on their joint limits at 44 % of the steps, none
         with 1e-4; ``tests/test_stand.py`` checks both).
-    collisions : not supported (collision avoidance is a set of inequality rows: use
-        :class:`~wbc.qp.QPController`); anything but ``None`` raises :class:`~wbc.WbcError`.
+    limits : not supported (limits are inequality rows, which the closed form cannot enforce:
+        use :class:`~wbc.qp.QPController`); anything but an empty list raises :class:`~wbc.WbcError`.
     """
 
     solver_name = "closed_form"
 
     def __init__(self, robot, contacts=(), tasks=(), *, regularization: float = DEFAULT_REGULARIZATION,
                  clip: bool = True, max_clip_iterations: int = 12, posture_damping: float = 1e-4,
-                 energy: str = "total", collisions=None):
-        if collisions is not None:
-            raise WbcError("collision avoidance is a set of inequality rows on q̈, which the closed form cannot "
-                           "enforce: use QPController(..., collisions=...)")
+                 energy: str = "total", limits=()):
+        if limits:
+            raise WbcError("limits (joint, velocity, collision) are inequality rows, which the closed form cannot "
+                           "enforce: use QPController(..., limits=[...])")
         super().__init__(robot, contacts, tasks)
         if energy not in ("total", "torque"):
             raise WbcError(f"energy must be 'total' or 'torque', got {energy!r}")

@@ -35,7 +35,7 @@ The damper. Each pair within the influence distance d_i (d < d_i) gives one row
     d̈ ≥ −k_p max(d − d_s, −a_push / k_p) − k_d ḋ,     k_p = 2/h²,  k_d = 2√k_p,
 
 the critically damped spring of the joint limits
-(:func:`wbc.qp.position_limit_accelerations`) on e = d − d_s, h = ``horizon``. Invariance:
+(:func:`wbc.limits.position_limit_accelerations`) on e = d − d_s, h = ``horizon``. Invariance:
 while the row binds, ë + k_d ė + k_p e ≥ 0, whose impulse response t e^{−λt} (λ = √k_p) is
 non-negative, so e stays above (e₀ + (ė₀ + λe₀)t) e^{−λt}, which never crosses 0 when
 e₀ ≥ 0 and ė₀ ≥ −λ e₀: a pair that enters the influence zone at d = d_i with
@@ -94,6 +94,7 @@ from .collision_shapes import (
     urdf_shapes,
 )
 from .exceptions import WbcError
+from .limits import Limit, LimitRows
 
 _GJK_TOLERANCE = 1e-9  # coal's default 1e-6 leaves ~1e-5 of relative error in a cylinder's normal
 
@@ -138,7 +139,7 @@ class PairDistance:
     security_distance: float = 0.0
 
 
-class CollisionAvoidance:
+class CollisionAvoidance(Limit):
     """Distances between robot shapes and obstacles (and between robot shapes) kept above the
     security distance by the damper of the module docstring, as rows J q̈ ≥ lower.
 
@@ -155,7 +156,8 @@ class CollisionAvoidance:
     max_push_acceleration : a_push > 0 (m/s²), the largest d̈ the spring asks of a pair
         inside d_s.
 
-    Use ``QPController(..., collisions=CollisionAvoidance(...))``. After each step
+    A :class:`~wbc.limits.Limit`: ``QPController(..., limits=[CollisionAvoidance(...)])``
+    (relaxable rows, see :class:`~wbc.qp.QPController`). After each step
     ``last_pairs`` holds the pairs within d_i and ``min_distance`` the smallest distance
     computed (exact when a pair is within d_i; ``inf`` when no pair is near),
     ``last_compute_us`` what computing them took (µs).
@@ -527,6 +529,20 @@ class CollisionAvoidance:
         lower = np.array([-kp * max(p.distance - p.security_distance, e_sat) - kd * p.rate - p.drift for p in pairs])
         self.last_compute_us = (time.perf_counter() - t0) * 1e6
         return J, lower
+
+    #: a step these rows make infeasible is re-solved with them relaxed (QPController)
+    relaxable = True
+
+    def rows(self, robot, prob) -> LimitRows:
+        """The rows of :meth:`acceleration_rows` on τ: J q̈ ≥ lower with q̈ = M Sᵀ τ + q̈₀, as the
+        one-sided −J M Sᵀ τ ≤ J q̈₀ − lower."""
+        J, lower = self.acceleration_rows(robot)
+        return LimitRows(-(J @ prob.MS), J @ prob.cd.qdd0 - lower)
+
+    def row_names(self, indices) -> list[str]:
+        """"first-second" for the pairs of the last step's rows at ``indices``."""
+        pairs = self.last_pairs
+        return [f"{pairs[i].first}-{pairs[i].second}" for i in indices if i < len(pairs)]
 
     def distances(self, robot=None) -> dict:
         """{(first, second): signed distance (m)} of every pair at the current state."""

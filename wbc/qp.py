@@ -84,6 +84,7 @@ from scipy.linalg.lapack import dpotrs as _dpotrs
 from .closed_form import DEFAULT_REGULARIZATION
 from .controller import Controller
 from .exceptions import WbcError, check_vector
+from .limits import AccelerationBounds, JointLimits, LimitRows, acceleration_rows, check_limits
 from .result import ControlResult, ControlStatus, fast_report
 from .solvers import (
     ACTIVE_SET_STATUS,
@@ -110,13 +111,14 @@ class QPController(Controller):
         in single support; with 1 the tasks lag. The ladder keeps the 1e-3 it was designed at).
     regularization : ε (shared with the closed form, see the module docstring).
     torque_limits : (k,) |τ| bounds; default the URDF's; ``False`` disables.
-    joint_limits, velocity_limits : bound q̈ so the joints stop before their position limits
-        (:func:`position_limit_accelerations`) / reach at most their velocity limits,
-        q̈ ≤ (q̇_max − q̇)/h, both with h = ``limit_horizon`` seconds.
-    collisions : a :class:`~wbc.collision.CollisionAvoidance`: rows d̈ ≥ −k_p(d − d_s) − k_d ḋ
-        for the pairs within its influence distance (see :mod:`wbc.collision`); when they make
-        a step infeasible they are relaxed to what the safe command achieves on each
-        (``status.relaxed``, the pairs named), never a failed step.
+    limits : a list of :mod:`wbc.limits` objects, each giving inequality rows on τ at every
+        step: :class:`~wbc.limits.JointLimits` (q̈ bounds that stop the joints before their
+        position limits), :class:`~wbc.limits.VelocityLimits` (at most their velocity limits),
+        a :class:`~wbc.collision.CollisionAvoidance` (rows d̈ ≥ −k_p(d − d_s) − k_d ḋ for the
+        pairs within its influence distance; when they make a step infeasible they are
+        relaxed to what the safe command achieves on each, ``status.relaxed``, never a failed
+        step). ``joint_limits`` (attribute): whether a JointLimits is in the list; setting it
+        adds ``JointLimits()`` or removes them.
     relax_weight : weight of hard tasks turned soft when the hard problem is infeasible.
     fallback_blend_steps : steps over which the fallback blends from the last good torque.
     solver_options : keywords for the back-end (e.g. ``{"eps_abs": 1e-7}`` for ProxSuite).
@@ -143,10 +145,9 @@ class QPController(Controller):
 
     def __init__(self, robot, contacts=(), tasks=(), *, solver: str = "proxsuite", energy: str = "total",
                  energy_weight: float = 0.1, regularization: float = DEFAULT_REGULARIZATION,
-                 torque_limits=None, joint_limits: bool = False, velocity_limits: bool = False,
-                 limit_horizon: float = 0.05, relax_weight: float = 1e4, fallback_blend_steps: int = 20,
+                 torque_limits=None, limits=(), relax_weight: float = 1e4, fallback_blend_steps: int = 20,
                  solver_options: dict | None = None, diagnose: bool = True, regularization_scale: str = "energy",
-                 inactive_shortcut: bool = True, warm_active_set: bool = True, collisions=None):
+                 inactive_shortcut: bool = True, warm_active_set: bool = True):
         super().__init__(robot, contacts, tasks)
         if energy not in ("total", "torque"):
             raise WbcError(f"energy must be 'total' or 'torque', got {energy!r}")
@@ -171,17 +172,9 @@ class QPController(Controller):
                 raise WbcError("torque_limits must be >= 0")
         if self.torque_limits is not None:
             self.torque_limits = np.where(np.isfinite(self.torque_limits), self.torque_limits, 1e6)
-        self.joint_limits = joint_limits
-        self.velocity_limits = velocity_limits
-        if collisions is not None:
-            if not callable(getattr(collisions, "acceleration_rows", None)):
-                raise WbcError(f"collisions must be a wbc.collision.CollisionAvoidance (rows J q̈ ≥ lower), "
-                               f"got {type(collisions).__name__}")
-            if getattr(collisions, "robot", robot) is not robot:
-                raise WbcError("collisions was built for another Robot than the controller's")
-        self.collisions = collisions
-        self._n_collision_rows = 0
-        self.limit_horizon = float(limit_horizon)
+        self.limits = check_limits(robot, limits)
+        self._n_relaxable = 0  # this step's relaxable rows: the last ones of (C, u, l)
+        self._relaxable: list = []  # (limit, first row, row count) of each
         self.relax_weight = float(relax_weight)
         self.fallback_blend_steps = int(fallback_blend_steps)
         self.diagnose = bool(diagnose)
@@ -225,6 +218,19 @@ class QPController(Controller):
         self.last_result = None
         self._failures = 0
 
+    @property
+    def joint_limits(self) -> bool:
+        """Whether a :class:`~wbc.limits.JointLimits` is among ``limits`` (settable: True adds
+        ``JointLimits()`` when there is none, False removes every one)."""
+        return any(isinstance(lim, JointLimits) for lim in self.limits)
+
+    @joint_limits.setter
+    def joint_limits(self, on: bool) -> None:
+        if on and not self.joint_limits:
+            self.limits.insert(0, JointLimits())
+        elif not on:
+            self.limits = [lim for lim in self.limits if not isinstance(lim, JointLimits)]
+
     # ------------------------------------------------------------------------
     def compute(self, q, v):
         """One control step at (q, v): the torque τ^k and its predicted q̈, f_c, status."""
@@ -235,8 +241,8 @@ class QPController(Controller):
         self._qp_time = 0.0
         C, u, l = self._inequalities(prob)
         tau = self._solve_levels(prob, C, u, l, status)
-        if tau is None and self._n_collision_rows:
-            tau = self._relax_collisions(prob, C, u, l, status)
+        if tau is None and self._n_relaxable:
+            tau = self._relax_limits(prob, C, u, l, status)
         if tau is None:
             tau = self._fallback(prob, C, u, l, status)
         else:
@@ -305,57 +311,38 @@ class QPController(Controller):
         return _dpotrs(U, rhs, lower=0)[0]
 
     def _inequalities(self, prob):
-        """(C, u, l) of l ≤ C τ ≤ u: the contact conditions (l = −∞) and the optional q̈ bounds;
-        l is None when every row is one-sided."""
-        rows, rhs = [], []
+        """(C, u, l) of l ≤ C τ ≤ u: the contact conditions (l = −∞), then the limits' rows
+        (every :class:`~wbc.limits.AccelerationBounds` intersected into one set, then the
+        others, the relaxable ones last); l is None when every row is one-sided."""
+        parts = []
         if prob.C is not None:
-            rows.append(prob.C @ prob.F_tau)
-            rhs.append(prob.d - prob.C @ prob.f0)
-        if self.joint_limits or self.velocity_limits:
+            parts.append(LimitRows(prob.C @ prob.F_tau, prob.d - prob.C @ prob.f0))
+        self._n_relaxable = 0
+        self._relaxable = []
+        if self.limits:
             robot = self.robot
-            idx = robot.actuated_dofs
-            h = self.limit_horizon
-            qj = robot.q[7:] if robot.floating_base else robot.q
-            vj = robot.v[idx]
-            lo = np.full(len(idx), -INF)
-            hi = np.full(len(idx), INF)
-            if self.joint_limits:
-                qmin = robot.model.lowerPositionLimit[-len(idx):]
-                qmax = robot.model.upperPositionLimit[-len(idx):]
-                plo, phi = position_limit_accelerations(qj[-len(idx):], vj, qmin, qmax, h)
-                lo = np.maximum(lo, plo)
-                hi = np.minimum(hi, phi)
-            if self.velocity_limits:
-                vmax = robot.model.velocityLimit[idx]
-                lo = np.maximum(lo, (-vmax - vj) / h)
-                hi = np.minimum(hi, (vmax - vj) / h)
-            lo = np.minimum(lo, hi)
-            q0 = prob.cd.qdd0[idx]
-            # two-sided rows lo ≤ q̈ ≤ hi (the back-ends' l ≤ C τ ≤ u), not a row and its
-            # negation: with the torque box, ProxSuite stalls on such pairs (1000+ iterations
-            # on problems where no inequality is active; DAQP solves them at once)
-            n_contact = len(rhs[0]) if rhs else 0
-            rows.append(prob.MS[getattr(robot, "actuated_index", idx)])  # a view when contiguous
-            rhs.append(hi - q0)
-            lower = np.concatenate([np.full(n_contact, -INF), lo - q0])
+            bounds = [lim for lim in self.limits if isinstance(lim, AccelerationBounds)]
+            if bounds:
+                parts.append(acceleration_rows(robot, prob, bounds))
+            others = [lim for lim in self.limits if not isinstance(lim, AccelerationBounds)]
+            others.sort(key=lambda lim: bool(lim.relaxable))  # the relaxable rows at the end
+            for lim in others:
+                rows = lim.rows(robot, prob)
+                if rows is None or not len(rows.u):
+                    continue
+                if lim.relaxable:
+                    self._relaxable.append((lim, self._n_relaxable, len(rows.u)))
+                    self._n_relaxable += len(rows.u)
+                parts.append(rows)
+        if not parts:
+            return np.zeros((0, self.robot.k)), np.zeros(0), None
+        if len(parts) == 1:
+            C, u, lower = parts[0].C, parts[0].u, parts[0].l
         else:
+            C, u = np.concatenate([p.C for p in parts]), np.concatenate([p.u for p in parts])
             lower = None
-        self._n_collision_rows = 0
-        if self.collisions is not None:
-            # J q̈ ≥ lower with q̈ = M Sᵀ τ + q̈₀, as −J M Sᵀ τ ≤ J q̈₀ − lower (one-sided rows)
-            Jd, lo_d = self.collisions.acceleration_rows(self.robot)
-            if len(lo_d):
-                rows.append(-(Jd @ prob.MS))
-                rhs.append(Jd @ prob.cd.qdd0 - lo_d)
-                if lower is not None:
-                    lower = np.concatenate([lower, np.full(len(lo_d), -INF)])
-                self._n_collision_rows = len(lo_d)
-        if not rows:
-            C, u = np.zeros((0, self.robot.k)), np.zeros(0)
-        elif len(rows) == 1:
-            C, u = rows[0], rhs[0]
-        else:
-            C, u = np.concatenate(rows), np.concatenate(rhs)
+            if any(p.l is not None for p in parts):
+                lower = np.concatenate([p.l if p.l is not None else np.full(len(p.u), -INF) for p in parts])
         if len(u) and not u.max() < INF:  # an f_max = inf bound (or NaN: left for the solver to reject)
             u = np.minimum(u, INF)
         if lower is not None:
@@ -553,12 +540,11 @@ class QPController(Controller):
             return sol.x
         return tau_b if lim is None else np.clip(tau_b, -lim, lim)
 
-    def _relax_collisions(self, prob, C, u, l, status: ControlStatus):
-        """Re-solve with each collision row's bound lowered to what the safe command (computed
-        without the collision rows) achieves on it: that torque satisfies every row, so the
-        relaxed problem is feasible whenever the one without collision rows is."""
-        m = self._n_collision_rows
-        keep = C.shape[0] - m
+    def _relax_limits(self, prob, C, u, l, status: ControlStatus):
+        """Re-solve with each relaxable row's bound (a collision row) lowered to what the safe
+        command computed without those rows achieves on it: that torque satisfies every row,
+        so the relaxed problem is feasible whenever the one without them is."""
+        keep = C.shape[0] - self._n_relaxable
         C0, u0 = C[:keep], u[:keep]
         l0 = None if l is None else l[:keep]
         tau_s = self.safe_command(prob, C0, u0, l0)
@@ -571,9 +557,12 @@ class QPController(Controller):
         if tau is None:
             status.message = first_message
             return None
-        lowered = np.flatnonzero(u2[keep:] > u[keep:]).tolist()
-        pairs = self.collisions.last_pairs
-        names = [f"{pairs[i].first}-{pairs[i].second}" for i in lowered if i < len(pairs)]
+        lowered = np.flatnonzero(u2[keep:] > u[keep:])
+        names = []
+        for lim, first, count in self._relaxable:
+            mine = [int(i) - first for i in lowered if first <= i < first + count]
+            if mine:
+                names += lim.row_names(mine)
         status.ok = False
         status.relaxed = True
         msg = f"collision rows relaxed to the safe command's d̈ for {names} ({first_message})"
@@ -596,25 +585,6 @@ class QPController(Controller):
     def _report(self, tau, prob, status: ControlStatus) -> ControlResult:
         """q̈, f_c, task residuals and exact contact margins (:func:`wbc.result.fast_report`)."""
         return fast_report(tau, prob, prob.cd.contacts, status)
-
-
-def position_limit_accelerations(q, v, q_min, q_max, h: float):
-    """(q̈_lo, q̈_hi): the accelerations that keep each joint inside [q_min, q_max],
-
-        q̈ ≤ k_p (q_max − q) − k_d q̇,   q̈ ≥ k_p (q_min − q) − k_d q̇,   k_p = 2/h²,  k_d = 2√k_p = 2√2/h,
-
-    a critically damped spring-damper toward each limit. When the upper bound binds, the
-    distance d = q_max − q follows d̈ + k_d ḋ + k_p d ≥ 0, whose impulse response
-    t e^{−λt} (λ = √k_p = √2/h) is non-negative: d then stays above the solution of the
-    equality, (d₀ + (ḋ₀ + λ d₀) t) e^{−λt}, which never crosses zero when q̇₀ ≤ λ d₀ (a joint
-    at rest inside its limits, or one that was not pressing on the bound). The end-point
-    bound over h, q(h) = q + q̇h + ½q̈h² ≤ q_max, i.e. k_d = 2/h, is the same spring with
-    damping ratio 1/√2: its joint overshoots by up to e^{−π} ≈ 4 % of the distance at which
-    it started pressing (9 mrad from 0.3 rad in the closed loop of tests/test_qp.py)."""
-    kp = 2.0 / h**2
-    kd = 2.0 * math.sqrt(kp)
-    damp = kd * v
-    return kp * (q_min - q) - damp, kp * (q_max - q) - damp
 
 
 def _row_basis(A: np.ndarray, rtol: float = 1e-10) -> np.ndarray:

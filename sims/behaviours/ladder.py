@@ -809,7 +809,8 @@ class Ladder(Behaviour):
                                        # off by default: every active step solved by the back-end, as
                                        # validated; the climb amplifies the ~1e-6 (relative) differences
                                        # between the last active set's exact optimum and DAQP's (README)
-                                       warm_active_set=warm_active_set, collisions=self.collisions)
+                                       warm_active_set=warm_active_set,
+                                       limits=[self.collisions] if self.collisions is not None else [])
 
         # ---- state
         self.foot_rung = {s: 0 for s in SIDES}

@@ -78,7 +78,7 @@ def run_variant(robot, variant: str, steps: int, warmup: int) -> dict:
     ca = None
     if variant != "none":
         ca = collision_object(robot, variant)
-        ctrl.collisions = ca
+        ctrl.limits.append(ca)
     coll, near = [], []
     fails = [0]
 

@@ -47,8 +47,8 @@ class InlinedWalkingStep:
         names = tuple(t.name for t in ctrl.tasks)
         if names != WALKING_TASKS or len(ctrl.contacts) != 2:
             raise WbcError(f"InlinedWalkingStep needs the double_support_walking task set {WALKING_TASKS}, got {names}")
-        if ctrl.joint_limits or ctrl.velocity_limits or ctrl.energy != "total" or ctrl.regularization_scale != "energy":
-            raise WbcError("InlinedWalkingStep covers the QP's defaults only (no q̈ bounds, total energy, 'energy' scaling)")
+        if ctrl.limits or ctrl.energy != "total" or ctrl.regularization_scale != "energy":
+            raise WbcError("InlinedWalkingStep covers the QP's defaults only (no limits, total energy, 'energy' scaling)")
         robot = self.robot = ctrl.robot
         self.model, self.data = robot.model, robot.data
         self.contacts = list(ctrl.contacts)
