@@ -759,12 +759,12 @@ def test_inactive_set_solution_is_the_exact_optimum():
     inequality: it then equals what DAQP (exact active set, tight tolerances) finds, satisfies
     the KKT conditions (H x + g = Aᵀλ, A x = b); it is refused (None) as soon as one inequality
     (row, lower row bound or box) would be violated, and for dependent equalities."""
-    from wbc.solvers import DAQPBackend, inactive_set_solution
+    from wbc.solvers import DAQPBackend, QPProblem, inactive_set_solution
 
     rng = np.random.default_rng(21)
     for trial in range(20):
         H, g, A, b, C = _random_qp(rng, m_eq=trial % 4)
-        sol = inactive_set_solution(H, g, A, b, C, np.full(len(C), np.inf), None, None)
+        sol = inactive_set_solution(QPProblem(H, g, A, b, C, np.full(len(C), np.inf), None, None))
         assert sol is not None and sol.ok and sol.iterations == 0
         x = sol.x
         if A.shape[0]:
@@ -777,25 +777,25 @@ def test_inactive_set_solution_is_the_exact_optimum():
         u = Cx + 0.1  # every row inactive, with slack: the QP's optimum is x
         lb, ub = x - 0.1, x + 0.1
         ref = DAQPBackend(primal_tol=1e-12).solve(H, g, A, b, C, u, lb, ub)
-        got = inactive_set_solution(H, g, A, b, C, u, lb, ub, l=Cx - 0.1)
+        got = inactive_set_solution(QPProblem(H, g, A, b, C, u, lb, ub, l=Cx - 0.1))
         assert got is not None and np.allclose(got.x, ref.x, rtol=1e-6, atol=1e-6 * np.abs(x).max())
         # one violated inequality of each kind: refused, the back-end decides
         j = trial % len(C)
         u_bad = u.copy()
         u_bad[j] = Cx[j] - 1e-7 * (1.0 + abs(Cx[j]))
-        assert inactive_set_solution(H, g, A, b, C, u_bad, lb, ub) is None
+        assert inactive_set_solution(QPProblem(H, g, A, b, C, u_bad, lb, ub)) is None
         l_bad = Cx - 0.1
         l_bad[j] = Cx[j] + 1e-7 * (1.0 + abs(Cx[j]))
-        assert inactive_set_solution(H, g, A, b, C, u, lb, ub, l=l_bad) is None
+        assert inactive_set_solution(QPProblem(H, g, A, b, C, u, lb, ub, l=l_bad)) is None
         ub_bad = ub.copy()
         ub_bad[j % len(x)] = x[j % len(x)] - 1e-7 * (1.0 + abs(x[j % len(x)]))
-        assert inactive_set_solution(H, g, A, b, C, u, lb, ub_bad) is None
+        assert inactive_set_solution(QPProblem(H, g, A, b, C, u, lb, ub_bad)) is None
     H, g, A, b, C = _random_qp(rng, m_eq=2)
     A_dep = np.vstack([A, A[0]])  # a repeated equality row
-    assert inactive_set_solution(H, g, A_dep, np.append(b, b[0]), C, np.full(len(C), np.inf), None, None) is None
+    assert inactive_set_solution(QPProblem(H, g, A_dep, np.append(b, b[0]), C, np.full(len(C), np.inf), None, None)) is None
     H_bad = H.copy()
     H_bad[0, 0] = -1.0  # not positive definite
-    assert inactive_set_solution(H_bad, g, A, b, C, np.full(len(C), np.inf), None, None) is None
+    assert inactive_set_solution(QPProblem(H_bad, g, A, b, C, np.full(len(C), np.inf), None, None)) is None
 
 
 def test_inactive_shortcut_hands_active_problems_to_the_backend(robot):
@@ -823,7 +823,7 @@ def test_active_set_solution_is_the_exact_optimum_of_an_active_qp():
     active lower rows l ≤ C x and active box bounds, with and without equalities; it refuses
     (None) a set with one active row missing (the step would violate it), one with an inactive
     row added (its multiplier has the wrong sign), and a set of another problem's shape."""
-    from wbc.solvers import ACTIVE_SET_STATUS, DAQPBackend, active_set_of, active_set_solution
+    from wbc.solvers import ACTIVE_SET_STATUS, DAQPBackend, QPProblem, active_set_of, active_set_solution
 
     rng = np.random.default_rng(5)
     tried = 0
@@ -840,22 +840,22 @@ def test_active_set_solution_is_the_exact_optimum_of_an_active_qp():
         ref = DAQPBackend(primal_tol=1e-12).solve(H, g, A, b, C, u, lb, ub, l=l)
         if not ref.ok:
             continue
-        act = active_set_of(ref.x, C, u, lb, ub, l)
+        act = active_set_of(ref.x, QPProblem(H, g, A, b, C, u, lb, ub, l))
         if act.empty:
             continue
         tried += 1
-        sol = active_set_solution(H, g, A, b, C, u, lb, ub, l, act)
+        sol = active_set_solution(QPProblem(H, g, A, b, C, u, lb, ub, l), act)
         assert sol is not None and sol.status == ACTIVE_SET_STATUS and sol.iterations == 0, trial
         assert np.allclose(sol.x, ref.x, rtol=1e-7, atol=1e-7 * max(1.0, np.abs(ref.x).max())), trial
         if act.upper:
             missing = dataclasses.replace(act, upper=act.upper[1:])
-            assert active_set_solution(H, g, A, b, C, u, lb, ub, l, missing) is None, trial
+            assert active_set_solution(QPProblem(H, g, A, b, C, u, lb, ub, l), missing) is None, trial
         inactive = [i for i in range(len(C)) if i not in act.upper and i not in act.lower and u[i] - C[i] @ ref.x > 1e-3]
         if inactive:
             extra = dataclasses.replace(act, upper=tuple(sorted(act.upper + (inactive[0],))))
-            assert active_set_solution(H, g, A, b, C, u, lb, ub, l, extra) is None, trial
+            assert active_set_solution(QPProblem(H, g, A, b, C, u, lb, ub, l), extra) is None, trial
         other_shape = dataclasses.replace(act, n_rows=act.n_rows + 1)
-        assert active_set_solution(H, g, A, b, C, u, lb, ub, l, other_shape) is None
+        assert active_set_solution(QPProblem(H, g, A, b, C, u, lb, ub, l), other_shape) is None
     assert tried >= 20
 
 

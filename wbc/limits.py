@@ -18,9 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .exceptions import WbcError
-
-#: what stands for +∞ in bounds passed to the back-ends
-INF = 1e20
+from .qp_problem import INF
 
 
 @dataclass
@@ -148,4 +146,4 @@ def check_limits(robot, limits) -> list:
 
 
 __all__ = ["Limit", "LimitRows", "AccelerationBounds", "JointLimits", "VelocityLimits", "acceleration_rows",
-           "position_limit_accelerations", "check_limits", "INF"]
+           "position_limit_accelerations", "check_limits"]

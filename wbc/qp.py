@@ -81,20 +81,14 @@ import scipy.linalg as sla
 from scipy.linalg.lapack import dpotrf as _dpotrf
 from scipy.linalg.lapack import dpotrs as _dpotrs
 
+from .backends import make_backend
 from .closed_form import DEFAULT_REGULARIZATION
 from .controller import Controller
 from .exceptions import WbcError, check_vector
+from .kkt import ACTIVE_SET_STATUS, active_set_of, active_set_solution, inactive_set_solution, upper_cholesky
 from .limits import AccelerationBounds, JointLimits, LimitRows, acceleration_rows, check_limits
+from .qp_problem import INF, QPProblem
 from .result import ControlResult, ControlStatus, fast_report
-from .solvers import (
-    ACTIVE_SET_STATUS,
-    INF,
-    active_set_of,
-    active_set_solution,
-    inactive_set_solution,
-    make_backend,
-    upper_cholesky,
-)
 
 
 class QPController(Controller):
@@ -137,8 +131,9 @@ class QPController(Controller):
         competes with the soft tasks; see the module docstring).
 
     After :meth:`compute`: ``last_result`` (the :class:`ControlResult`), ``last_tau`` (the last
-    torque that solved the QP) and, after a failed solve, ``last_failed_qp`` (the scaled
-    (H, g, A, b, C, l, u, lb, ub) the back-end rejected, for post-mortem inspection).
+    torque that solved the QP) and, after a failed solve, ``last_failed_qp`` (the arrays of the
+    scaled :class:`~wbc.qp_problem.QPProblem` the back-end rejected and its status, for
+    post-mortem inspection).
     """
 
     solver_name = "proxsuite"
@@ -261,36 +256,35 @@ class QPController(Controller):
         self.last_result = res
         return res
 
-    def _call(self, key, H, g, A, b, C, u, lb, ub, l=None, shortcut=False):
-        """One back-end solve of min ½xᵀHx + gᵀx s.t. Ax = b, l ≤ Cx ≤ u (l None: −∞), box;
-        with ``shortcut`` (the control levels) and :attr:`inactive_shortcut`, first the exact
-        optimum when no inequality is active (:func:`~wbc.solvers.inactive_set_solution`)."""
+    def _solve_qp(self, key, problem: QPProblem, shortcut: bool = False):
+        """One solve of ``problem`` by the back-end of ``key``; with ``shortcut`` (the control
+        levels) and :attr:`inactive_shortcut`, first the exact-KKT answers of :mod:`wbc.kkt`
+        (no active inequality, then the last back-end solution's active set)."""
         t = time.perf_counter()
         direct = shortcut and self.inactive_shortcut
         sol = None
         if direct:
             previous = self._active.get(key) if self.warm_active_set else None
             # H's factor, shared by both attempts (None, H not positive definite: the back-end)
-            U = upper_cholesky(H)
+            U = upper_cholesky(problem.H)
             # the path that answered this level last comes first (an active set tends to
             # persist for many steps, and so does its absence)
             if U is not None and previous is not None and self._last_direct.get(key) == ACTIVE_SET_STATUS:
-                sol = active_set_solution(H, g, A, b, C, u, lb, ub, l, previous, U=U)
+                sol = active_set_solution(problem, previous, U=U)
                 if sol is None:
-                    sol = inactive_set_solution(H, g, A, b, C, u, lb, ub, l, U=U)
+                    sol = inactive_set_solution(problem, U=U)
             elif U is not None:
-                sol = inactive_set_solution(H, g, A, b, C, u, lb, ub, l, U=U)
+                sol = inactive_set_solution(problem, U=U)
                 if sol is None and previous is not None:
-                    sol = active_set_solution(H, g, A, b, C, u, lb, ub, l, previous, U=U)
+                    sol = active_set_solution(problem, previous, U=U)
             self._last_direct[key] = sol.status if sol is not None else None
         if sol is None:
-            sol = self._backend(key).solve(H, g, A, b, C, u, lb, ub, l=l)
+            sol = self._backend(key).solve(problem)
             if direct and sol.ok:  # tried first at the next step (see active_set_solution)
-                self._active[key] = active_set_of(sol.x, C, u, lb, ub, l)
+                self._active[key] = active_set_of(sol.x, problem)
         self._qp_time += time.perf_counter() - t
         if not sol.ok:
-            self.last_failed_qp = {"H": H, "g": g, "A": A, "b": b, "C": C, "l": l, "u": u, "lb": lb, "ub": ub,
-                                   "status": sol.status}
+            self.last_failed_qp = {**problem.arrays(), "status": sol.status}
         return sol
 
     # ---------------------------------------------------------------- pieces
@@ -443,7 +437,7 @@ class QPController(Controller):
                 b = np.concatenate(eqb) if len(eqb) > 1 else eqb[0]
             else:
                 A, b = nolevel, nob
-            sol = self._call((li, False), H, g, A, b, C, u, lb, ub, l, shortcut=True)
+            sol = self._solve_qp((li, False), QPProblem(H, g, A, b, C, u, lb, ub, l), shortcut=True)
             status.iterations += sol.iterations
             status.qp_status = sol.status
             if not sol.ok and hard:
@@ -456,7 +450,7 @@ class QPController(Controller):
                 A = lock_A if lock_A is not None else nolevel
                 b = lock_b if lock_b is not None else nob
                 first = sol
-                sol = self._call((li, True), Hr, gr, A, b, C, u, lb, ub, l)
+                sol = self._solve_qp((li, True), QPProblem(Hr, gr, A, b, C, u, lb, ub, l))
                 status.iterations += sol.iterations
                 status.qp_status = sol.status
                 if sol.ok:
@@ -491,15 +485,15 @@ class QPController(Controller):
         empty_C, empty_u = np.zeros((0, k)), np.zeros(0)
         Ah = np.concatenate([rows.Y for rows in hard])
         bh = np.concatenate([rows.r for rows in hard])
-        if not self._call(("probe", "alone"), Hp, gp, Ah, bh, empty_C, empty_u, None, None).ok:
+        if not self._solve_qp(("probe", "alone"), QPProblem(Hp, gp, Ah, bh, empty_C, empty_u)).ok:
             return "they contradict each other (dependent rows asking for different accelerations)"
         if lock_A is not None:
-            if not self._call(("probe", "levels"), Hp, gp, A, b, empty_C, empty_u, None, None).ok:
+            if not self._solve_qp(("probe", "levels"), QPProblem(Hp, gp, A, b, empty_C, empty_u)).ok:
                 return "they conflict with the higher-priority levels"
             A, b = Ah, bh
-        if lb is not None and not self._call(("probe", "limits"), Hp, gp, A, b, empty_C, empty_u, lb, ub).ok:
+        if lb is not None and not self._solve_qp(("probe", "limits"), QPProblem(Hp, gp, A, b, empty_C, empty_u, lb, ub)).ok:
             return "they conflict with the torque limits"
-        if C.shape[0] and not self._call(("probe", "contacts"), Hp, gp, A, b, C, u, None, None, l).ok:
+        if C.shape[0] and not self._solve_qp(("probe", "contacts"), QPProblem(Hp, gp, A, b, C, u, l=l)).ok:
             return "they conflict with the contact conditions"
         return "they conflict with the contact conditions and torque limits together"
 
@@ -512,10 +506,11 @@ class QPController(Controller):
         none_A, none_b = np.zeros((0, k)), np.zeros(0)
         if not C.shape[0]:
             return "solver failure (no contact conditions, nothing infeasible)"
-        if not self._call(("probe", "contacts_only"), Hp, gp, none_A, none_b, C, u, None, None, l).ok:
+        if not self._solve_qp(("probe", "contacts_only"), QPProblem(Hp, gp, none_A, none_b, C, u, l=l)).ok:
             return ("the contact conditions cannot be met by any torque "
                     "(a contact that cannot be realised, e.g. f_min too large or inconsistent bounds)")
-        if lb is not None and not self._call(("probe", "contacts_limits"), Hp, gp, none_A, none_b, C, u, lb, ub, l).ok:
+        with_limits = QPProblem(Hp, gp, none_A, none_b, C, u, lb, ub, l)
+        if lb is not None and not self._solve_qp(("probe", "contacts_limits"), with_limits).ok:
             return "the contact conditions cannot hold within the torque limits"
         return "solver failure (the contact conditions and torque limits are feasible together)"
 
@@ -535,7 +530,7 @@ class QPController(Controller):
         else:
             g0 = -prob.SMnle  # = −W_ε τ_b, see _objective
         H, g = self._objective(prob.W, g0, None, None, None, tau_b)
-        sol = self._call(("safe",), H, g, np.zeros((0, k)), np.zeros(0), C, u, lb, ub, l)
+        sol = self._solve_qp(("safe",), QPProblem(H, g, np.zeros((0, k)), np.zeros(0), C, u, lb, ub, l))
         if sol.ok:
             return sol.x
         return tau_b if lim is None else np.clip(tau_b, -lim, lim)
