@@ -39,7 +39,6 @@ condition is violated. The unactuated-row test is screened by a bound (no J M pr
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 from scipy.linalg.blas import dsyrk as _dsyrk
@@ -49,7 +48,7 @@ from scipy.linalg.lapack import dpotrs as _dpotrs
 
 from .controller import Controller
 from .exceptions import ActuatorDeficiencyError, SingularTaskError, WbcError
-from .result import ControlStatus, fast_report
+from .result import ControlStatus
 
 #: Default ε of W_ε (relative to the mean diagonal of W).
 DEFAULT_REGULARIZATION = 1e-6
@@ -167,22 +166,11 @@ class ClosedFormController(Controller):
         self.posture_damping = float(posture_damping)
         self._f = None  # (τ, f_c(τ)) of the last solve when it has them: the report reuses f_c
 
-    def compute(self, q, v):
-        t0 = time.perf_counter()
-        prob, timings = self._prepare(q, v)
-        t1 = time.perf_counter()
-        status = ControlStatus(solver=self.solver_name)
+    def _solve_step(self, prob, status: ControlStatus):
         self._f = None
         tau = self._solve(prob, status)
-        t2 = time.perf_counter()
-        timings["solve"] = (t2 - t1) * 1e6
         f = self._f
-        res = fast_report(tau, prob, self.contacts, status, f[1] if f is not None and f[0] is tau else None)
-        t3 = time.perf_counter()
-        timings["report"] = (t3 - t2) * 1e6
-        timings["total"] = (t3 - t0) * 1e6 + timings["model_update_before"]
-        status.timings_us = timings
-        return res
+        return tau, (f[1] if f is not None and f[0] is tau else None)
 
     # ------------------------------------------------------------------------
     @staticmethod

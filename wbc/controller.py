@@ -1,4 +1,6 @@
-"""Common controller interface: a robot, an ordered set of contacts, a list of tasks."""
+"""The controllers' common part: a robot, an ordered set of contacts, a list of tasks, and the
+control step as a template (:meth:`Controller.compute`) around each controller's own solve.
+docs/controllers.md."""
 
 from __future__ import annotations
 
@@ -6,6 +8,7 @@ import time
 
 from .exceptions import WbcError
 from .formulation import build_problem
+from .result import ControlStatus, fast_report
 
 
 def contacts_named_by(task) -> tuple:
@@ -18,12 +21,15 @@ class Controller:
     """Base of :class:`ClosedFormController` and :class:`QPController`.
 
     ``contacts`` and ``tasks`` are plain lists that may be changed between steps
-    (``add_contact``, ``remove_contact``, ``add_task``, ``remove_task``)."""
+    (``add_contact``, ``remove_contact``, ``add_task``, ``remove_task``). A controller
+    implements :meth:`_solve_step`; :meth:`compute` does the rest of the step. After it,
+    ``last_result`` is the step's :class:`~wbc.result.ControlResult`."""
 
     solver_name = "controller"
 
     def __init__(self, robot, contacts=(), tasks=()):
         self.robot = robot
+        self.last_result = None
         self.contacts = []
         self.tasks = []
         for c in contacts:
@@ -101,9 +107,38 @@ class Controller:
         t2 = time.perf_counter()
         return prob, {"model_update": (t1 - t0) * 1e6 + before, "model_update_before": before, "matrices": (t2 - t1) * 1e6}
 
+    def compute(self, q, v):
+        """One control step at (q, v): the torque τ^k and its predicted q̈, f_c and status.
+
+        The template of every controller: check the state and update the model, assemble the
+        torque-space maps (:meth:`_prepare`), the controller's own :meth:`_solve_step`, the
+        report (:func:`~wbc.result.fast_report`), the timings (µs, ``status.timings_us``:
+        ``model_update``, ``matrices``, ``solve``, ``report``, ``total`` and the controller's
+        own parts of ``solve``) and ``last_result``."""
+        t0 = time.perf_counter()
+        prob, timings = self._prepare(q, v)
+        t1 = time.perf_counter()
+        status = ControlStatus(solver=self.solver_name)
+        tau, f = self._solve_step(prob, status)
+        t2 = time.perf_counter()
+        res = fast_report(tau, prob, prob.cd.contacts, status, f)
+        t3 = time.perf_counter()
+        timings["solve"] = (t2 - t1) * 1e6
+        self._solve_parts(timings)
+        timings["report"] = (t3 - t2) * 1e6
+        timings["total"] = (t3 - t0) * 1e6 + timings["model_update_before"]
+        status.timings_us = timings
+        self.last_result = res
+        return res
+
     def step(self, q, v):
         """Alias of :meth:`compute`."""
         return self.compute(q, v)
 
-    def compute(self, q, v):  # pragma: no cover - abstract
+    def _solve_step(self, prob, status):  # pragma: no cover - abstract
+        """(τ, f_c or None) of one step on the torque-space problem ``prob``, the outcome in
+        ``status`` (``f_c`` when the solve already computed f_c(τ), else None)."""
         raise NotImplementedError
+
+    def _solve_parts(self, timings: dict) -> None:
+        """Add the controller's own parts of ``timings["solve"]`` (none by default)."""

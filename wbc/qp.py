@@ -88,7 +88,7 @@ from .exceptions import WbcError, check_vector
 from .kkt import ACTIVE_SET_STATUS, active_set_of, active_set_solution, inactive_set_solution, upper_cholesky
 from .limits import AccelerationBounds, JointLimits, LimitRows, acceleration_rows, check_limits
 from .qp_problem import INF, QPProblem
-from .result import ControlResult, ControlStatus, fast_report
+from .result import ControlResult, ControlStatus
 
 
 class QPController(Controller):
@@ -227,12 +227,9 @@ class QPController(Controller):
             self.limits = [lim for lim in self.limits if not isinstance(lim, JointLimits)]
 
     # ------------------------------------------------------------------------
-    def compute(self, q, v):
-        """One control step at (q, v): the torque τ^k and its predicted q̈, f_c, status."""
-        t0 = time.perf_counter()
-        prob, timings = self._prepare(q, v)
-        t1 = time.perf_counter()
-        status = ControlStatus(solver=self.solver_name)
+    def _solve_step(self, prob, status: ControlStatus):
+        """The levels (:meth:`_solve_levels`); when they fail, the relaxed limits, then the
+        fallback (:meth:`_fallback`)."""
         self._qp_time = 0.0
         C, u, l = self._inequalities(prob)
         tau = self._solve_levels(prob, C, u, l, status)
@@ -243,18 +240,12 @@ class QPController(Controller):
         else:
             self.last_tau = tau
             self._failures = 0
-        t2 = time.perf_counter()
-        res = self._report(tau, prob, status)
-        t3 = time.perf_counter()
-        solve = (t2 - t1) * 1e6
-        timings["solve"] = solve
+        return tau, None
+
+    def _solve_parts(self, timings: dict) -> None:
+        """``qp_solver``: the exact-KKT answers and back-end calls; ``qp_setup``: the rest of ``solve``."""
         timings["qp_solver"] = self._qp_time * 1e6
-        timings["qp_setup"] = solve - timings["qp_solver"]
-        timings["report"] = (t3 - t2) * 1e6
-        timings["total"] = (t3 - t0) * 1e6 + timings["model_update_before"]
-        status.timings_us = timings
-        self.last_result = res
-        return res
+        timings["qp_setup"] = timings["solve"] - timings["qp_solver"]
 
     def _solve_qp(self, key, problem: QPProblem, shortcut: bool = False):
         """One solve of ``problem`` by the back-end of ``key``; with ``shortcut`` (the control
@@ -575,11 +566,6 @@ class QPController(Controller):
             return safe
         alpha = max(0.0, 1.0 - self._failures / self.fallback_blend_steps)
         return alpha * self.last_tau + (1 - alpha) * safe
-
-    # ------------------------------------------------------------- report
-    def _report(self, tau, prob, status: ControlStatus) -> ControlResult:
-        """q̈, f_c, task residuals and exact contact margins (:func:`wbc.result.fast_report`)."""
-        return fast_report(tau, prob, prob.cd.contacts, status)
 
 
 def _row_basis(A: np.ndarray, rtol: float = 1e-10) -> np.ndarray:
