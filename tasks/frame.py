@@ -26,7 +26,7 @@ def _rotation(value) -> np.ndarray:
 
 
 class _FrameTask(MotionTask):
-    _rows: slice = slice(0, 6)
+    _components: slice = slice(0, 6)  # which of the spatial vector's six (linear, angular) components
 
     def __init__(self, frame: str, dim: int, *, name=None, **kwargs):
         super().__init__(name or frame, dim, **kwargs)
@@ -50,11 +50,11 @@ class _FrameTask(MotionTask):
 
     def jacobian(self, robot):
         fid = self._fid if self._fid is not None else self._frame(robot)
-        return robot.frame_jacobian(fid, WORLD_ALIGNED)[self._rows]  # a slice: a view
+        return robot.frame_jacobian(fid, WORLD_ALIGNED)[self._components]  # a slice: a view
 
     def drift(self, robot):
         fid = self._fid if self._fid is not None else self._frame(robot)
-        return robot.frame_drift(fid, WORLD_ALIGNED)[self._rows]
+        return robot.frame_drift(fid, WORLD_ALIGNED)[self._components]
 
     def _pos_error(self, robot):
         return self._ensure_target(robot).translation - robot.frame_placement(self._frame(robot)).translation
@@ -68,7 +68,7 @@ class _FrameTask(MotionTask):
 class FramePositionTask(_FrameTask):
     """Position of a frame's origin in the world (3 rows)."""
 
-    _rows = slice(0, 3)
+    _components = slice(0, 3)
 
     def __init__(self, frame: str, target=None, **kwargs):
         super().__init__(frame, 3, **kwargs)
@@ -86,7 +86,7 @@ class FramePositionTask(_FrameTask):
 class FrameOrientationTask(_FrameTask):
     """Orientation of a frame in the world (3 rows: angular velocity in world axes)."""
 
-    _rows = slice(3, 6)
+    _components = slice(3, 6)
 
     def __init__(self, frame: str, target=None, **kwargs):
         super().__init__(frame, 3, **kwargs)

@@ -358,5 +358,5 @@ def test_task_rows_are_J_M_St_in_task_order(talos, joints):
         assert rel_err(rows.Y, J @ MS) < 1e-12
         assert rel_err(rows.r, f_star - drift - J @ prob.cd.qdd0) < 1e-12
     assert rel_err(prob.Y_motion, np.vstack([r.Y for r in prob.tasks])) == 0.0
-    assert rel_err(prob.Y_all, prob.Y_motion) == 0.0 and prob.row_order == prob.tasks
-    assert prob.row_offsets == [0, 3, 3 + len(sub)]
+    assert rel_err(prob.Y_all, prob.Y_motion) == 0.0 and prob.stacked_rows == prob.tasks
+    assert prob.task_offsets == [0, 3, 3 + len(sub)]

@@ -59,25 +59,25 @@ class TorqueProblem:
     Y_motion: np.ndarray | None = None
     r_motion: np.ndarray | None = None
     # every task's rows stacked, motion tasks first (Y_motion is its top), then force tasks;
-    # row_tasks: the tasks in that order, row_offsets / row_counts: the first row and the
-    # number of rows of each
+    # stacked_tasks: the tasks in that order, task_offsets / task_dims: each one's first row
+    # in Y_all and its dimension (number of rows)
     Y_all: np.ndarray | None = None
     r_all: np.ndarray | None = None
-    row_tasks: list = field(default_factory=list)
-    row_offsets: list = field(default_factory=list)
-    row_counts: list = field(default_factory=list)
+    stacked_tasks: list = field(default_factory=list)
+    task_offsets: list = field(default_factory=list)
+    task_dims: list = field(default_factory=list)
     # per contact, the constants of its exact margins (see _margin_constants)
     margin_constants: list = field(default_factory=list)
-    # what tasks / row_order are built from, when first read (see build_problem)
+    # what tasks / stacked_rows are built from, when first read (see build_problem)
     _terms: TaskTerms | None = None
     _given: list = field(default_factory=list)
     _tasks: list | None = None
-    _row_order: list | None = None
+    _stacked_rows: list | None = None
 
     @property
     def tasks(self) -> list[TaskRows]:
         """Every task's :class:`TaskRows`, in the order the tasks were given (built on first read:
-        the QP's one-level step reads ``Y_all``, ``r_all`` and ``row_tasks`` only)."""
+        the QP's one-level step reads ``Y_all``, ``r_all`` and ``stacked_tasks`` only)."""
         if self._tasks is None:
             self._build_rows()
         return self._tasks
@@ -87,25 +87,25 @@ class TorqueProblem:
         self._tasks = list(value)
 
     @property
-    def row_order(self) -> list[TaskRows]:
+    def stacked_rows(self) -> list[TaskRows]:
         """The :class:`TaskRows` in the stacking order of ``Y_all`` (motion tasks, then force)."""
-        if self._row_order is None:
+        if self._stacked_rows is None:
             self._build_rows()
-        return self._row_order
+        return self._stacked_rows
 
     def _build_rows(self) -> None:
         tt = self._terms
         if tt is None:
-            self._tasks, self._row_order = [], []
+            self._tasks, self._stacked_rows = [], []
             return
         Y_all, r_all, fs_m = self.Y_all, self.r_all, tt.fs_m
         rows_m, rows_f = [], []
-        for task, J, drift, i, m in zip(tt.mtasks, tt.Js, tt.drifts, tt.row_offsets, tt.row_counts):
+        for task, J, drift, i, m in zip(tt.mtasks, tt.Js, tt.drifts, tt.task_offsets, tt.task_dims):
             rows_m.append(TaskRows(task, Y_all[i : i + m], r_all[i : i + m], J, drift, fs_m[i : i + m]))
         nmt = len(tt.mtasks)
-        for task, (G, target), i, m in zip(tt.ftasks, tt.forces, tt.row_offsets[nmt:], tt.row_counts[nmt:]):
+        for task, (G, target), i, m in zip(tt.ftasks, tt.forces, tt.task_offsets[nmt:], tt.task_dims[nmt:]):
             rows_f.append(TaskRows(task, Y_all[i : i + m], r_all[i : i + m], G=G, target=target))
-        self._row_order = rows_m + rows_f
+        self._stacked_rows = rows_m + rows_f
         if tt.ftasks:
             it_m, it_f = iter(rows_m), iter(rows_f)
             self._tasks = [next(it_f) if t.is_force_task else next(it_m) for t in self._given]
@@ -124,7 +124,7 @@ class TaskTerms:
     """Every task's terms at one state, stacked (motion tasks first, then force tasks):
     ``J_m``, ``d_m`` (J̇q̇), ``fs_m`` (f* of (21)) for the motion rows, ``G_f``, ``t_f`` for the
     force rows (None when there are none); per task, motion tasks then force tasks, its first
-    row (``row_offsets``) and row count (``row_counts``); ``Js``, ``drifts``, ``forces`` the
+    row (``task_offsets``) and its dimension (``task_dims``); ``Js``, ``drifts``, ``forces`` the
     per-task blocks."""
 
     mtasks: list
@@ -137,8 +137,8 @@ class TaskTerms:
     fs_m: np.ndarray | None
     G_f: np.ndarray | None
     t_f: np.ndarray | None
-    row_offsets: list
-    row_counts: list
+    task_offsets: list
+    task_dims: list
 
     @property
     def n_motion(self) -> int:
@@ -214,9 +214,9 @@ def build_problem(robot, contacts, tasks) -> TorqueProblem:
     tasks' (J stacked, Y = J M Sᵀ, r = f* − (J̇q̇ + J q̈₀); a joint-space task's J is rows of the
     identity, so its Y rows are M Sᵀ's exactly) and, below them, the force tasks' (G stacked,
     Y = G F_τ, r = t − G f₀). ``prob.Y_all``/``r_all`` hold both, motion rows first, with each
-    task's first row in ``prob.row_offsets`` (in ``prob.row_order``: motion tasks, then force
-    tasks, each in the given order; ``prob.row_tasks`` the tasks in that order). The
-    :class:`TaskRows` objects (``prob.tasks``, ``prob.row_order``) are built when first read.
+    task's first row in ``prob.task_offsets`` (in ``prob.stacked_rows``: motion tasks, then force
+    tasks, each in the given order; ``prob.stacked_tasks`` the tasks in that order). The
+    :class:`TaskRows` objects (``prob.tasks``, ``prob.stacked_rows``) are built when first read.
     The tasks' terms come from :func:`task_terms`."""
     contacts = tuple(contacts)
     # the tasks' Pinocchio queries first, while computeAllTerms' results are fresh in the caches
@@ -241,9 +241,9 @@ def build_problem(robot, contacts, tasks) -> TorqueProblem:
         np.matmul(tt.G_f, F_tau, out=Y_all[n_m:])
         np.subtract(tt.t_f, tt.G_f @ f0, out=r_all[n_m:])
     prob.Y_all, prob.r_all = Y_all, r_all
-    prob.row_tasks = tt.mtasks + tt.ftasks if tt.ftasks else tt.mtasks
-    prob.row_offsets, prob.row_counts = tt.row_offsets, tt.row_counts
-    # prob.tasks / row_order: built when first read (from a copy of the given order, which only
+    prob.stacked_tasks = tt.mtasks + tt.ftasks if tt.ftasks else tt.mtasks
+    prob.task_offsets, prob.task_dims = tt.task_offsets, tt.task_dims
+    # prob.tasks / stacked_rows: built when first read (from a copy of the given order, which only
     # matters with force tasks: a caller may change its list meanwhile)
     prob._terms, prob._given = tt, (list(tasks) if tt.ftasks else [])
     if contacts:

@@ -362,19 +362,19 @@ class QPController(Controller):
         g *= s
         return H, g
 
-    def _rows(self, prob, rows_list, weight=None):
-        """(Y, r, w) of a list of TaskRows stacked, or of ``prob.row_tasks`` itself (every task:
+    def _stack_rows(self, prob, task_rows, weight=None):
+        """(Y, r, w) of a list of TaskRows stacked, or of ``prob.stacked_tasks`` itself (every task:
         the problem's ``Y_all``, the weights in its row order), or (None, None, None)."""
-        if not rows_list:
+        if not task_rows:
             return None, None, None
-        if rows_list is prob.row_tasks:  # every task, as tasks: the stacked rows
-            Y, r, tasks, counts = prob.Y_all, prob.r_all, rows_list, prob.row_counts
+        if task_rows is prob.stacked_tasks:  # every task, as tasks: the stacked rows
+            Y, r, tasks, counts = prob.Y_all, prob.r_all, task_rows, prob.task_dims
         else:
-            if len(rows_list) == 1:
-                Y, r = rows_list[0].Y, rows_list[0].r
+            if len(task_rows) == 1:
+                Y, r = task_rows[0].Y, task_rows[0].r
             else:
-                Y, r = np.concatenate([rows.Y for rows in rows_list]), np.concatenate([rows.r for rows in rows_list])
-            tasks, counts = [rows.task for rows in rows_list], [len(rows.r) for rows in rows_list]
+                Y, r = np.concatenate([rows.Y for rows in task_rows]), np.concatenate([rows.r for rows in task_rows])
+            tasks, counts = [rows.task for rows in task_rows], [len(rows.r) for rows in task_rows]
         eta = self.energy_weight
         if weight is None:
             key = (eta, *[(task.weight, m) for task, m in zip(tasks, counts)])
@@ -404,11 +404,11 @@ class QPController(Controller):
         self._tau_b = tau_b
         lim = self.torque_limits
         lb, ub = (None, None) if lim is None else (-lim, lim)
-        row_tasks = prob.row_tasks
-        prios = {task.priority for task in row_tasks}
-        if len(prios) <= 1 and not any(task.hard for task in row_tasks):
+        stacked_tasks = prob.stacked_tasks
+        prios = {task.priority for task in stacked_tasks}
+        if len(prios) <= 1 and not any(task.hard for task in stacked_tasks):
             # one level of soft tasks (the usual case): the stacked rows, no TaskRows needed
-            levels = [(next(iter(prios)) if prios else 0, row_tasks)]
+            levels = [(next(iter(prios)) if prios else 0, stacked_tasks)]
         else:
             tasks = prob.tasks
             levels = [(p, [rows for rows in tasks if rows.task.priority == p]) for p in sorted(prios)]
@@ -418,9 +418,9 @@ class QPController(Controller):
         nolevel = np.zeros((0, k))
         nob = np.zeros(0)
         for li, (level, here) in enumerate(levels):
-            hard = [rows for rows in here if rows.task.hard] if here is not row_tasks else []
+            hard = [rows for rows in here if rows.task.hard] if here is not stacked_tasks else []
             soft = [rows for rows in here if not rows.task.hard] if hard else here
-            H, g = self._objective(H0, g0, *self._rows(prob, soft), tau_b)
+            H, g = self._objective(H0, g0, *self._stack_rows(prob, soft), tau_b)
             if hard or lock_A is not None:
                 eq = ([lock_A] if lock_A is not None else []) + [rows.Y for rows in hard]
                 eqb = ([lock_b] if lock_b is not None else []) + [rows.r for rows in hard]
@@ -433,8 +433,8 @@ class QPController(Controller):
             status.qp_status = sol.status
             if not sol.ok and hard:
                 # the contacts, limits and higher levels win: hard tasks become soft
-                Ys, rs, ws = self._rows(prob, soft)
-                Yh, rh, wh = self._rows(prob, hard, self.relax_weight)
+                Ys, rs, ws = self._stack_rows(prob, soft)
+                Yh, rh, wh = self._stack_rows(prob, hard, self.relax_weight)
                 if Ys is not None:
                     Yh, rh, wh = np.concatenate([Ys, Yh]), np.concatenate([rs, rh]), np.concatenate([ws, wh])
                 Hr, gr = self._objective(H0, g0, Yh, rh, wh, tau_b)

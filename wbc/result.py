@@ -66,12 +66,12 @@ class ControlStatus:
         for c, blk, consts, bounds in blocks:
             margins[c.name] = contact_margins(c, blk, consts, bounds) if consts is not None else bounds
         res = self._residuals
-        tasks = prob.row_tasks
+        tasks = prob.stacked_tasks
         if len(tasks) > 1:  # every task's rows stacked in prob.Y_all (motion tasks first)
             e = prob.Y_all @ tau
             e -= prob.r_all
             e *= e
-            for task, v in zip(tasks, np.add.reduceat(e, prob.row_offsets).tolist()):
+            for task, v in zip(tasks, np.add.reduceat(e, prob.task_offsets).tolist()):
                 res[task.name] = math.sqrt(v)
         elif tasks:  # one task: its rows are all of Y_all
             e = prob.Y_all @ tau - prob.r_all
