@@ -40,38 +40,14 @@ class Backend:
 class ProxSuiteBackend(Backend):
     """ProxSuite dense solver, one persistent ``proxqp.dense.QP`` per shape.
 
-    Settings, chosen on the whole-body problems of this package (measured in
-    ``tests/test_qp.py`` and ``python -m sims.bench``). The torque-space Hessian is badly
-    conditioned: in double support the 6 internal-force directions (null W) are curved only by
-    the ε regulariser, ~1e-10 of the largest curvature once soft posture rows on light joints
-    are in, and a tolerance-based solver must resolve them to agree with the closed form and
-    with an active-set solver.
-
-    - ``rho`` (ProxSuite's primal proximal step, 1e-6 by default there): 1e-14 here. With 1e-6
-      the proximal term dominates the internal-force directions: hundreds of iterations, or an
-      early stop far from the optimum (13 N·m off during a contact ramp). With 1e-14 an
-      inactive-set step is an exact Newton step: 1–2 iterations per control step.
-    - ``eps_abs`` 1e-13 on the problem as :class:`~wbc.qp.QPController` passes it (H scaled to
-      a unit mean curvature), ``eps_rel`` 0: 1e-9 left up to 10 N·m of error in null W; 1e-13
-      agrees with DAQP to ~1e-6 N·m and costs no extra iteration when nothing changes.
-    - ``eps_infeasible`` 1e-10 for both infeasibility certificates (1e-4 by default there):
-      with the near-singular Hessian the default declares feasible problems with active
-      friction bounds PRIMAL_INFEASIBLE.
-    - ``check_duality_gap`` on (``eps_duality_gap`` 1e-10): the primal and dual residuals alone
-      accept a warm start whose multiplier still sits on a bound that has moved away (a contact
-      bound ramping up: the force stayed at the old bound, 0 iterations, "solved"); the gap
-      sees the complementarity that no longer holds.
-    - ``max_iter`` 50, ``max_iter_in`` 30: feasible problems take 1–30 inner iterations; the
-      limits bound what a failing step costs (≈ 10 ms instead of seconds).
-    - ``second_opinion`` ``"daqp"``: when ProxSuite fails (iteration limit or an infeasibility
-      verdict) DAQP, an exact dual active-set solver, re-solves the same problem: its solution
-      is returned when it finds one (``status`` says so), its infeasibility verdict otherwise;
-      while the failure lasts DAQP answers first (≈ 0.1 ms a step) and ProxSuite restarts cold
-      once DAQP solves again. ``None`` disables.
-    - the Ruiz preconditioner is computed when the solver is created (first call, a change of
-      shape, or after a failure) and then kept (``update_preconditioner=False``): recomputing it
-      cost ≈ 150 µs per step, 5× the solve, and the equilibration of a slowly varying problem
-      barely changes. ``refresh_preconditioner=N`` recomputes it every N calls.
+    The defaults resolve the near-singular internal-force directions of the torque-space
+    Hessian: ``rho`` 1e-14 (an inactive-set step is an exact Newton step), ``eps_abs`` 1e-13 on
+    the scaled problem, ``eps_rel`` 0, ``eps_infeasible`` 1e-10, the duality-gap check (a warm
+    start on a bound that moved away is not "solved"), ``max_iter`` 50 / ``max_iter_in`` 30 (what
+    a failing step costs stays bounded), ``second_opinion="daqp"`` (DAQP re-solves a failed
+    problem and answers first while the failure lasts; ``None`` disables), the Ruiz
+    preconditioner kept from the solver's creation (``refresh_preconditioner=N`` recomputes it
+    every N calls). Why each, with the measurements: docs/controllers.md, "Back-end settings".
     """
 
     name = "proxsuite"

@@ -1,39 +1,17 @@
-"""The paper's closed-form controller, §III, eq. (21)–(40).
+"""The paper's closed-form controller, §III, eq. (21)–(40), in the torque space of
+:mod:`wbc.formulation` (Y τ = r is (23) times Λ⁻¹).
 
-Per step, in the torque space of :mod:`wbc.formulation` (Y τ = r is (23) times Λ⁻¹):
+1. Task torque (29)–(30): (J^k)ᵀ = W_ε⁻¹ Xᵀ (X W_ε⁻¹ Xᵀ)⁻¹, the least ½ τᵀ W_ε τ with X τ = F,
+   W_ε = W + ε (tr W / k) I (W is singular when the contacts over-constrain the virtual
+   joints; the same ε as the QP's). Force tasks are stacked with the motion rows.
+2. Null-space posture (32)–(34): Γ = (J^k)ᵀF + (N^k)ᵀΓ₀, Γ₀ the torque of least total
+   acceleration energy (``energy="torque"``: the paper's Γ₀ = 0) plus the lower-priority tasks'
+   damped least squares.
+3. Reaction-force control (35)–(40): the contact conditions f_c violates are set to their
+   bounds by the torque of least W_ε-energy that leaves the task unchanged (X Γ_contact = 0);
+   when both cannot hold the contacts win and the residual is reported.
 
-1. Task torque (29)–(30). Among the τ with X τ = F (X = J̄ᵀSᵀ, F = Λ f* + μ + p), take the one
-   of least acceleration energy E_a = ½ τᵀ W τ (26). W = S M Sᵀ is singular whenever the
-   contacts over-constrain the six virtual joints (double support: 12 − 6 = 6 torque
-   directions only change internal contact forces); the paper resolves this by "minimizing
-   an additional quantity, e.g. the 2-norm of torque". We minimise
-   ½ τᵀ W_ε τ,  W_ε = W + ε (tr W / k) I,  giving the generalised inverse
-       (J^k)ᵀ = W_ε⁻¹ Xᵀ (X W_ε⁻¹ Xᵀ)⁻¹,
-   which tends to the minimum-norm energy minimiser W⁺Xᵀ(XW⁺Xᵀ)⁻¹ as ε → 0 (rows of X lie
-   in the range of W) and is exactly what the QP with the same ε returns (tests compare).
-   Force tasks (G f_c = t) are stacked with the motion rows: they act in the internal-force
-   space and their torque does not disturb the motion when that space suffices.
-2. Null-space posture (32)–(34), the second and last level: Γ = (J^k)ᵀF + (N^k)ᵀ Γ₀,
-   (N^k)ᵀ = I − (J^k)ᵀ X, every task below the top priority in one Γ₀. Without
-   posture task Γ₀ = W_ε⁻¹ S M (b + g), the torque of least *total* acceleration energy
-   ½ q̈ᵀAq̈ (it holds the free limbs against gravity; ``energy="torque"`` gives the paper's
-   literal Γ₀ = 0 and lets them fall, compliant); lower-priority tasks add their energy-
-   weighted damped least-squares torque. (N^k)ᵀ removes anything of Γ₀ that would change the
-   task acceleration or the force tasks.
-3. Reaction-force control (35)–(40): predict f_c (35); select the contact conditions it
-   violates (S_c of (37), here rows of C f ≤ d so that friction-pyramid faces and CoP bounds
-   are handled like single components); set them to their bounds (38) and add the torque
-   Γ_contact of (40) that makes that change. Γ_contact minimises ½ τᵀ W_ε τ (zero when it lies
-   in null(W): pure internal forces, no motion) subject to the change *and* to leaving the
-   task unchanged (X Γ_contact = 0, the paper's compensation "in the null space of the
-   contact force control"); when both cannot hold, the contacts win and the task residual is
-   reported. Conditions once selected stay selected; this repeats until none is violated.
-
-Cost. A step is a handful of LAPACK/BLAS calls made directly (no scipy wrapper checks): one
-``dposv`` factors W_ε and solves W_ε⁻¹[Bᵀ, S M (b + g)] (the task map and τ_b together), one
-``dposv`` on B W_ε⁻¹ Bᵀ (m × m), one ``dsyrk`` + ``dposv`` for the posture's normal equations,
-and one product C f_c for the contact conditions; clipping costs nothing more unless a
-condition is violated. The unactuated-row test is screened by a bound (no J M product).
+The derivations and the cost of a step: docs/controllers.md.
 """
 
 from __future__ import annotations
@@ -141,9 +119,9 @@ class ClosedFormController(Controller):
     regularization : ε of W_ε (see the module docstring).
     clip : apply reaction-force control (35)–(40).
     posture_damping : δ of the lower-priority tasks' damped least squares, (Y₀ᵀY₀ + λ W_ε) Γ₀ =
-        Y₀ᵀ(r₀ − Y₀τ) with λ = δ ‖Y₀‖²_F / rows (default 1e-4: with 1e-3 the standing robot's
-        arms, after a 100 N push, came to rest on their joint limits at 44 % of the steps, none
-        with 1e-4; ``tests/test_stand.py`` checks both).
+        Y₀ᵀ(r₀ − Y₀τ) with λ = δ ‖Y₀‖²_F / (rows of Y₀) (default 1e-4: a larger δ lets the arms
+        of the standing robot drift onto their joint limits after a push, docs/controllers.md;
+        ``tests/test_stand.py`` checks both).
     limits : not supported (limits are inequality rows, which the closed form cannot enforce:
         use :class:`~wbc.qp.QPController`); anything but an empty list raises :class:`~wbc.WbcError`.
     """

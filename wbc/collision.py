@@ -1,72 +1,14 @@
 """Collision avoidance as inequality rows on q̈: a second-order velocity damper on distances.
 
-Shapes (:mod:`wbc.collision_shapes`, re-exported here). Robot shapes are coal geometries
-fixed to a frame of the model (:func:`Capsule`, :func:`Sphere`, :class:`RobotShape` for any coal
-geometry, :func:`urdf_shapes` for the URDF's collision geometry, :func:`fitted_capsules` for
-capsules around it); environment shapes are coal geometries placed in the world
-(:class:`Obstacle`: ``box``, ``cylinder``, ``capsule``, ``sphere``, ``ground`` a half-space).
-Both live in one ``pin.GeometryModel`` (obstacles on the universe joint), so
-``pin.updateGeometryPlacements`` places them from the robot's own kinematics and
-``pin.computeDistance`` (coal: GJK/EPA, signed, negative in penetration) gives each pair's
-distance d, witness points p₁ (on shape 1, the robot's) and p₂, and the unit normal n from
-shape 1 to shape 2, with d = nᵀ(p₂ − p₁).
-
-Jacobian. With the witness points held fixed on their bodies, the envelope theorem gives
-
-    ∂d/∂q = nᵀ (J_{p₂} − J_{p₁}),      ḋ = (∂d/∂q) q̇,
-
-J_p the point's (LOCAL_WORLD_ALIGNED) Jacobian: with the world-frame joint Jacobian J (origin
-at the world's, ``data.J``) restricted by S_j to the joints that carry p's body,
-J_p = (J_lin − [p]ₓ J_ang) S_j, so a body's row is [n; p × n]ᵀ J S_j; an obstacle's point has
-J = 0.
-
-Drift. d̈ = (∂d/∂q) q̈ + nᵀ(J̇_{p₂} q̇ − J̇_{p₁} q̇) + (terms of ṅ), with J̇_p q̇ the point's
-classical acceleration at q̈ = 0 (from the world-frame joint Jacobians and their time
-derivative, see :meth:`CollisionAvoidance._differentiate`). For a sphere or
-a capsule, whose surface is swept by a radius ρ around a centre or an axis, the points used
-are the centres of curvature p₁ − ρ₁n and p₂ + ρ₂n (same Jacobian, since nᵀ(ω × ρn) = 0):
-a point held on the surface of a spinning sphere would add ρ|ω_⊥|² of spurious acceleration.
-Then, sphere–plane and capsule–plane pairs are exact, and between two spheres the neglected
-ṅ term is ‖v_⊥‖²/‖c₂ − c₁‖ ≥ 0 (the model under-estimates d̈: conservative). For flat faces,
-edges and meshes the ṅ terms are neglected, as in Kanoun et al. (2011) and mc_rtc.
-
-The damper. Each pair within the influence distance d_i (d < d_i) gives one row
-
-    d̈ ≥ −k_p max(d − d_s, −a_push / k_p) − k_d ḋ,     k_p = 2/h²,  k_d = 2√k_p,
-
-the critically damped spring of the joint limits
-(:func:`wbc.limits.position_limit_accelerations`) on e = d − d_s, h = ``horizon``. Invariance:
-while the row binds, ë + k_d ė + k_p e ≥ 0, whose impulse response t e^{−λt} (λ = √k_p) is
-non-negative, so e stays above (e₀ + (ė₀ + λe₀)t) e^{−λt}, which never crosses 0 when
-e₀ ≥ 0 and ė₀ ≥ −λ e₀: a pair that enters the influence zone at d = d_i with
-ḋ ≥ −λ (d_i − d_s) never comes closer than d_s (choose d_i − d_s ≥ |ḋ|_max h/√2). At that
-entry the row asks d̈ ≥ −k_p(d_i − d_s) − k_d ḋ = −k_p(d_i − d_s)(1 − 2|ḋ|/(λ(d_i − d_s))) for
-an approach speed |ḋ|: with the defaults (k_p = 800, d_i − d_s = 8 cm) −64 m/s² at rest and
-still −36 m/s² at 0.5 m/s, far from anything the dynamics do, so switching the row on at d_i
-leaves the optimum unchanged (no jump in τ); it binds only where the spring must brake.
-
-Inside d_s (e < 0: a pair that starts too close, or a disturbance) the position term is
-saturated at e_sat = −a_push/k_p, so the spring asks at most d̈ ≥ a_push − k_d ḋ
-(``max_push_acceleration``): the pair leaves at up to a_push/k_d (≈ 9 cm/s with the defaults)
-until e = e_sat, then settles on d_s as the unsaturated spring does, e ∝ (1 + λt)e^{−λt}. A
-bounded demand, within what the contacts and torques can give in ordinary cases.
-
-Feasibility. When the rows still make the QP infeasible (torque limits, contacts, several
-pairs pulling against each other, a pair on a link held by a contact),
-:class:`~wbc.qp.QPController` does not fail: it re-solves with every collision row's bound
-lowered to what the safe command (the constrained rest torque, feasible for the contacts and
-torque limits alone) achieves on that row, d̈ ≥ min(bound, d̈(τ_safe)) — a set that contains
-τ_safe, hence is feasible whenever the problem without collision rows is — and reports
-``status.relaxed`` (``status.ok`` False) with the pairs named.
-
-Cost. Each step updates the geometry placements (C++, all shapes) and bounds every pair's
-distance from below, vectorised: each shape lies within a radius of a segment, so the
-world-aligned boxes around the swept segments, then (beyond 24 survivors) the segments'
-distance minus the radii, bound d; only pairs whose bound is below d_i call coal
-(``python -m sims.bench.collision`` measures it). Distances in metres, accelerations in m/s².
-
-References: B. Faverjon, P. Tournassoud, ICRA 1987 (the velocity damper
-ḋ ≥ −ξ (d − d_s)/(d_i − d_s)); O. Kanoun, F. Lamiraux, P.-B. Wieber, IEEE T-RO 2011.
+Robot shapes (:mod:`wbc.collision_shapes`: :func:`Capsule`, :func:`Sphere`, :class:`RobotShape`,
+:func:`urdf_shapes`, :func:`fitted_capsules`) and obstacles (:class:`Obstacle`) live in one
+``pin.GeometryModel``; coal gives each pair's signed distance d, witness points and normal n.
+Each pair within the influence distance d_i gives one row (a :class:`~wbc.limits.Limit` of the
+QP), d̈ ≥ −k_p max(d − d_s, −a_push/k_p) − k_d ḋ with k_p = 2/h², k_d = 2√k_p, where
+∂d/∂q = nᵀ(J_{p₂} − J_{p₁}) and the drift is the witness points' (or their centres of
+curvature's) classical acceleration. A step these rows make infeasible is re-solved with them
+relaxed to what the safe command achieves. Distances in metres, accelerations in m/s².
+The derivation, the invariance argument, the prefilter and the references: docs/collision.md.
 """
 
 from __future__ import annotations

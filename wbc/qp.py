@@ -1,74 +1,17 @@
 """The closed form and its contact-force clipping as one quadratic program (§III as a QP).
 
-Variables: the k actuated torques τ = Γ^k only (the paper's own unknowns, and the smallest
-QP: 32 variables on Talos against 32 + 38 + 12 for (τ, q̈, f_c) stacked; q̈ and f_c are affine
-in τ through (9)–(10), see :mod:`wbc.formulation`). Per priority level ℓ (0 first):
+Variables: the k actuated torques τ only (q̈ and f_c are affine in τ, :mod:`wbc.formulation`).
+Per priority level ℓ (0 first):
 
-    min_τ   η E(τ) + Σ_{soft i ∈ ℓ} w_i ‖Y_i τ − r_i‖² + ½ ρ_ℓ ‖τ − τ_b‖²
-    s.t.    Y_j τ = r_j                  hard tasks of level ℓ
-            L_ℓ τ = L_ℓ τ*               the tasks of levels < ℓ keep what they achieved
-            C (F_τ τ + f₀) ≤ d           contact conditions of Fig. 2 (pyramid, CoP, torsion)
-            |τ| ≤ τ_max                  actuator limits (box)
-            q̈_min ≤ q̈(τ) ≤ q̈_max        optional joint position / velocity limits on q̈
+    min_τ   η E(τ) + Σ_{soft i ∈ ℓ} w_i ‖Y_i τ − r_i‖² + ½ ρ ‖τ − τ_b‖²
+    s.t.    Y_j τ = r_j (hard tasks of ℓ),  L_ℓ τ = L_ℓ τ* (what the levels above achieved),
+            C (F_τ τ + f₀) ≤ d (contacts, Fig. 2),  |τ| ≤ τ_max,  the rows of ``limits``
 
-Energy. E(τ) = ½ q̈ᵀ A q̈ is the acceleration energy (24) of the whole motion, bias included
-(``energy="total"``): since M A M = M and M A q̈₀ = −M (b + g),
-
-    E(τ) = ½ τᵀ W τ − τᵀ S M (b + g) + const = ½ (τ − τ_b)ᵀ W (τ − τ_b) + const,
-
-with the rest torque τ_b = W_ε⁻¹ S M (b + g), W_ε = W + ε (tr W / k) I: the torque that holds
-the robot as still as the contacts allow (gravity and bias compensation). ``energy="torque"``
-drops the bias (τ_b = 0): the paper's (26) E_a = ½ τᵀWτ literally.
-
-Regularisation. W is singular whenever the contacts over-constrain the six virtual joints
-(double support: 12 − 6 = 6 torque directions only change internal contact forces), so the
-energy alone does not fix τ. As the paper suggests, a small torque norm picks one solution,
-centred on τ_b. Default (``regularization_scale="energy"``): ρ = η ε tr(W)/k, the closed
-form's own ε, so that H₀ + ρI = η W_ε and the objective is exactly the closed form's
-½ τᵀ η W_ε τ − η τᵀ S M (b + g) (no τ_b to compute: (η W_ε) τ_b = η S M (b + g)). For hard
-tasks and inactive inequalities the optimum is then the closed form (J^k)ᵀF + (N^k)ᵀΓ₀ of
-:class:`~wbc.closed_form.ClosedFormController` with the same ε (tests: 1e-6 relative), and
-with soft tasks the regulariser stays negligible against every task: the internal forces are
-free to serve the contact conditions, as in the paper. The price is conditioning: with soft
-posture rows on light joints the internal-force curvature is ~1e-10 of the largest, which the
-ProxSuite settings of :class:`~wbc.solvers.ProxSuiteBackend` resolve (DAQP, exact, needs
-nothing). ``regularization_scale="level"`` takes ε relative to the level's whole Hessian,
-ρ = ε tr(ηW + Σ w YᵀY)/k: well conditioned (any solver, loose tolerances), identical for hard
-tasks only, but with soft tasks ρ can reach the curvature of a CoM task (tr H is dominated by
-the posture rows of the wrists and grippers), and it then visibly trades task accuracy
-against internal forces (measured: a ramped foot release ends with 0.55 m/s² of CoM error and
-a 41 N·m torque jump at the removal, against 0.001 m/s² and 0.9 N·m by default).
-
-Scaling. Each level's (H, g) is divided by its mean curvature tr(H)/k before the solver sees
-it, so the back-ends' absolute tolerances are relative to the problem.
-
-Solving. Each level first computes its minimiser under its equalities alone (KKT with every
-inequality inactive: a Cholesky factor of H, and one of A H⁻¹ Aᵀ with hard tasks or the locks
-of higher levels, :func:`~wbc.solvers.inactive_set_solution`). When that point satisfies every
-inequality it is the level's exact optimum and the back-end is not called. Otherwise the level
-tries the active set of its last back-end solution (:func:`~wbc.solvers.active_set_solution`:
-those inequalities as equalities; accepted when every inequality holds and every multiplier
-has its sign, the exact KKT point again): between two steps 1 ms apart the active set rarely
-changes. Only when both fail does the back-end solve the level (``inactive_shortcut=False``
-always calls it). In the simulations' ``metrics.json`` (``qp_direct_fraction``, both direct
-answers): the 10-step walk 99 % of the steps (83 % with the inactive set alone,
-``--no-warm-active-set``).
-
-Failures (each named in ``status.message``; the command is never NaN):
-
-- hard tasks infeasible at a level (with the contacts, the torque limits or the levels above):
-  they become soft with weight ``relax_weight`` (the contacts and limits win), the level is
-  re-solved, ``status.relaxed`` is set, ``status.ok`` is False and the message names the
-  relaxed tasks and the constraint set they conflict with; ``status.task_residuals`` shows by
-  how much they miss.
-- the problem without any hard task infeasible (the contact conditions cannot hold within the
-  torque limits, a contact that cannot be realised), or a solver failure: the documented safe
-  command (:meth:`QPController.safe_command`), blended from the last good torque over
-  ``fallback_blend_steps`` steps so the command does not jump; ``status.fallback`` is True.
-
-The diagnosis re-solves without each constraint set (only on failing steps) with DAQP, which
-proves infeasibility exactly in a few iterations; ProxSuite's own failures are bounded in
-iterations and double-checked by DAQP (see :class:`~wbc.solvers.ProxSuiteBackend`).
+with E the acceleration energy (24) and ρ the closed form's ε. Each level first tries the
+exact-KKT answers of :mod:`wbc.kkt`, then its back-end (:mod:`wbc.backends`); an infeasible
+level relaxes its hard tasks, then its relaxable limits, then falls back to the safe command
+(never NaN, ``status`` says why). The energy, the regularisation, the scaling, the shortcut
+and the failures: docs/controllers.md.
 """
 
 from __future__ import annotations
