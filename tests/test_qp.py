@@ -474,9 +474,9 @@ def test_level_regularization_is_the_closed_form_for_hard_tasks(robot):
 
 
 def test_joint_limits_bound_the_acceleration(robot):
-    """``joint_limits=True``: a joint 0.01 rad below its upper limit, at rest, with a posture task
-    pulling it 0.5 rad beyond, may accelerate at most 2 (q_max − q)/h² toward it (h =
-    ``limit_horizon``, :func:`wbc.qp.position_limit_accelerations` at q̇ = 0); without the option
+    """``JointLimits(horizon=h)``: a joint 0.01 rad below its upper limit, at rest, with a posture task
+    pulling it 0.5 rad beyond, may accelerate at most 2 (q_max − q)/h² toward it
+    (:func:`wbc.limits.position_limit_accelerations` at q̇ = 0); without the limit
     it is not bounded."""
     contacts = [foot_contact(robot, "left"), foot_contact(robot, "right")]
     j = robot.model.getJointId("arm_left_4_joint")
@@ -491,7 +491,7 @@ def test_joint_limits_bound_the_acceleration(robot):
     tasks = [PostureTask(robot, target, joints=["arm_left_4_joint"], kp=100.0, weight=1.0)]
     h = 0.05
     free = wbc.QPController(robot, contacts, tasks).compute(q, v)
-    lim = wbc.QPController(robot, contacts, tasks, joint_limits=True, limit_horizon=h).compute(q, v)
+    lim = wbc.QPController(robot, contacts, tasks, limits=[wbc.JointLimits(horizon=h)]).compute(q, v)
     bound = 2 * (qmax - q[iq]) / h**2
     assert free.qdd[iv] > bound + 1.0  # the posture wants more than the limit allows
     assert lim.status.ok and lim.qdd[iv] <= bound + 1e-6
@@ -504,7 +504,7 @@ def _limit_approach(robot, bound_fn=None, steps=600, d0=0.3):
     rad beyond; returns the largest q − q_max reached."""
     import pinocchio as pin
 
-    import wbc.qp as wqp
+    import wbc.limits as wqp
 
     contacts = [foot_contact(robot, "left"), foot_contact(robot, "right")]
     j = robot.model.getJointId("arm_left_4_joint")
@@ -521,7 +521,7 @@ def _limit_approach(robot, bound_fn=None, steps=600, d0=0.3):
     if bound_fn is not None:
         wqp.position_limit_accelerations = bound_fn
     try:
-        ctrl = wbc.QPController(robot, contacts, tasks, joint_limits=True, limit_horizon=0.05)
+        ctrl = wbc.QPController(robot, contacts, tasks, limits=[wbc.JointLimits(horizon=0.05)])
         worst = -np.inf
         for _ in range(steps):
             res = ctrl.compute(q, v)
@@ -537,7 +537,7 @@ def _limit_approach(robot, bound_fn=None, steps=600, d0=0.3):
 def test_joint_limit_bound_never_lets_the_joint_overshoot(robot):
     """Closed loop on the model itself: the joint pulled 0.5 rad beyond its limit from 0.3 rad
     below comes to rest at the limit without crossing it (the critically damped bound of
-    :func:`wbc.qp.position_limit_accelerations`; 1e-6 rad allows for the 1 ms discretisation).
+    :func:`wbc.limits.position_limit_accelerations`; 1e-6 rad allows for the 1 ms discretisation).
     The end-point bound q(h) ≤ q_max, i.e. the same spring with damping ratio 1/√2, overshoots by
     ~e^{−π} of the 0.3 rad (measured 9 mrad): the check tells the two apart."""
     assert _limit_approach(robot) < 1e-6
@@ -569,7 +569,7 @@ def test_joint_limits_two_sided_with_every_backend(robot, solver):
         dofs[name] = (iv, side, 2 * ((hi if side == "upper" else lo) - q[iq]) / 0.05**2)
     robot.update(q, v)
     tasks = [ComTask(robot.com.copy(), kp=50.0), PostureTask(robot, target, kp=100.0, weight=1e-2)]
-    ctrl = wbc.QPController(robot, contacts, tasks, solver=solver, joint_limits=True, limit_horizon=0.05)
+    ctrl = wbc.QPController(robot, contacts, tasks, solver=solver, limits=[wbc.JointLimits(horizon=0.05)])
     res = ctrl.compute(q, v)
     assert res.status.ok, res.status.message
     for name, (iv, side, bound) in dofs.items():
@@ -577,7 +577,7 @@ def test_joint_limits_two_sided_with_every_backend(robot, solver):
             assert res.qdd[iv] <= bound + 1e-4 * abs(bound) and res.qdd[iv] == pytest.approx(bound, rel=1e-3)
         else:
             assert res.qdd[iv] >= bound - 1e-4 * abs(bound) and res.qdd[iv] == pytest.approx(bound, rel=1e-3)
-    ref = wbc.QPController(robot, contacts, tasks, solver="daqp", joint_limits=True, limit_horizon=0.05).compute(q, v)
+    ref = wbc.QPController(robot, contacts, tasks, solver="daqp", limits=[wbc.JointLimits(horizon=0.05)]).compute(q, v)
     if solver == "osqp":  # ADMM resolves the motion, not the near-flat internal-force directions
         assert np.linalg.norm(res.qdd - ref.qdd) < 1e-3 * np.linalg.norm(ref.qdd)
     else:
@@ -759,12 +759,12 @@ def test_inactive_set_solution_is_the_exact_optimum():
     inequality: it then equals what DAQP (exact active set, tight tolerances) finds, satisfies
     the KKT conditions (H x + g = Aᵀλ, A x = b); it is refused (None) as soon as one inequality
     (row, lower row bound or box) would be violated, and for dependent equalities."""
-    from wbc.solvers import DAQPBackend, inactive_set_solution
+    from wbc.solvers import DAQPBackend, QPProblem, inactive_set_solution
 
     rng = np.random.default_rng(21)
     for trial in range(20):
         H, g, A, b, C = _random_qp(rng, m_eq=trial % 4)
-        sol = inactive_set_solution(H, g, A, b, C, np.full(len(C), np.inf), None, None)
+        sol = inactive_set_solution(QPProblem(H, g, A, b, C, np.full(len(C), np.inf), None, None))
         assert sol is not None and sol.ok and sol.iterations == 0
         x = sol.x
         if A.shape[0]:
@@ -777,25 +777,25 @@ def test_inactive_set_solution_is_the_exact_optimum():
         u = Cx + 0.1  # every row inactive, with slack: the QP's optimum is x
         lb, ub = x - 0.1, x + 0.1
         ref = DAQPBackend(primal_tol=1e-12).solve(H, g, A, b, C, u, lb, ub)
-        got = inactive_set_solution(H, g, A, b, C, u, lb, ub, l=Cx - 0.1)
+        got = inactive_set_solution(QPProblem(H, g, A, b, C, u, lb, ub, l=Cx - 0.1))
         assert got is not None and np.allclose(got.x, ref.x, rtol=1e-6, atol=1e-6 * np.abs(x).max())
         # one violated inequality of each kind: refused, the back-end decides
         j = trial % len(C)
         u_bad = u.copy()
         u_bad[j] = Cx[j] - 1e-7 * (1.0 + abs(Cx[j]))
-        assert inactive_set_solution(H, g, A, b, C, u_bad, lb, ub) is None
+        assert inactive_set_solution(QPProblem(H, g, A, b, C, u_bad, lb, ub)) is None
         l_bad = Cx - 0.1
         l_bad[j] = Cx[j] + 1e-7 * (1.0 + abs(Cx[j]))
-        assert inactive_set_solution(H, g, A, b, C, u, lb, ub, l=l_bad) is None
+        assert inactive_set_solution(QPProblem(H, g, A, b, C, u, lb, ub, l=l_bad)) is None
         ub_bad = ub.copy()
         ub_bad[j % len(x)] = x[j % len(x)] - 1e-7 * (1.0 + abs(x[j % len(x)]))
-        assert inactive_set_solution(H, g, A, b, C, u, lb, ub_bad) is None
+        assert inactive_set_solution(QPProblem(H, g, A, b, C, u, lb, ub_bad)) is None
     H, g, A, b, C = _random_qp(rng, m_eq=2)
     A_dep = np.vstack([A, A[0]])  # a repeated equality row
-    assert inactive_set_solution(H, g, A_dep, np.append(b, b[0]), C, np.full(len(C), np.inf), None, None) is None
+    assert inactive_set_solution(QPProblem(H, g, A_dep, np.append(b, b[0]), C, np.full(len(C), np.inf), None, None)) is None
     H_bad = H.copy()
     H_bad[0, 0] = -1.0  # not positive definite
-    assert inactive_set_solution(H_bad, g, A, b, C, np.full(len(C), np.inf), None, None) is None
+    assert inactive_set_solution(QPProblem(H_bad, g, A, b, C, np.full(len(C), np.inf), None, None)) is None
 
 
 def test_inactive_shortcut_hands_active_problems_to_the_backend(robot):
@@ -823,7 +823,7 @@ def test_active_set_solution_is_the_exact_optimum_of_an_active_qp():
     active lower rows l ≤ C x and active box bounds, with and without equalities; it refuses
     (None) a set with one active row missing (the step would violate it), one with an inactive
     row added (its multiplier has the wrong sign), and a set of another problem's shape."""
-    from wbc.solvers import ACTIVE_SET_STATUS, DAQPBackend, active_set_of, active_set_solution
+    from wbc.solvers import ACTIVE_SET_STATUS, DAQPBackend, QPProblem, active_set_of, active_set_solution
 
     rng = np.random.default_rng(5)
     tried = 0
@@ -840,22 +840,22 @@ def test_active_set_solution_is_the_exact_optimum_of_an_active_qp():
         ref = DAQPBackend(primal_tol=1e-12).solve(H, g, A, b, C, u, lb, ub, l=l)
         if not ref.ok:
             continue
-        act = active_set_of(ref.x, C, u, lb, ub, l)
+        act = active_set_of(ref.x, QPProblem(H, g, A, b, C, u, lb, ub, l))
         if act.empty:
             continue
         tried += 1
-        sol = active_set_solution(H, g, A, b, C, u, lb, ub, l, act)
+        sol = active_set_solution(QPProblem(H, g, A, b, C, u, lb, ub, l), act)
         assert sol is not None and sol.status == ACTIVE_SET_STATUS and sol.iterations == 0, trial
         assert np.allclose(sol.x, ref.x, rtol=1e-7, atol=1e-7 * max(1.0, np.abs(ref.x).max())), trial
         if act.upper:
             missing = dataclasses.replace(act, upper=act.upper[1:])
-            assert active_set_solution(H, g, A, b, C, u, lb, ub, l, missing) is None, trial
+            assert active_set_solution(QPProblem(H, g, A, b, C, u, lb, ub, l), missing) is None, trial
         inactive = [i for i in range(len(C)) if i not in act.upper and i not in act.lower and u[i] - C[i] @ ref.x > 1e-3]
         if inactive:
             extra = dataclasses.replace(act, upper=tuple(sorted(act.upper + (inactive[0],))))
-            assert active_set_solution(H, g, A, b, C, u, lb, ub, l, extra) is None, trial
+            assert active_set_solution(QPProblem(H, g, A, b, C, u, lb, ub, l), extra) is None, trial
         other_shape = dataclasses.replace(act, n_rows=act.n_rows + 1)
-        assert active_set_solution(H, g, A, b, C, u, lb, ub, l, other_shape) is None
+        assert active_set_solution(QPProblem(H, g, A, b, C, u, lb, ub, l), other_shape) is None
     assert tried >= 20
 
 
@@ -886,7 +886,7 @@ def test_diagnostics_are_evaluated_when_read_with_the_values_of_their_step(robot
     ends at τ, q̈, f_c); read later they are the step's own values (those of the eager
     ``wbc.result.report``), even after the caller changed the result's arrays in place and the
     contacts' activation for the next step."""
-    from wbc.bench import build_case, trajectory
+    from sims.bench.controllers import build_case, trajectory
     from wbc.formulation import build_problem
     from wbc.result import ControlStatus, report
 
@@ -919,7 +919,7 @@ def test_a_status_with_pending_diagnostics_equals_its_evaluated_copy(robot):
     """Equality compares the diagnostics' values, evaluated first (not the pending state)."""
     import copy
 
-    from wbc.bench import build_case
+    from sims.bench.controllers import build_case
 
     ctrl, q0 = build_case(robot, "double_support_walking", "qp")
     st = ctrl.compute(q0, np.zeros(robot.nv)).status
@@ -1004,7 +1004,7 @@ def test_inconsistent_contact_bounds_are_diagnosed(robot):
 
 
 def test_velocity_limits_bound_the_acceleration(robot):
-    """``velocity_limits=True``: a joint moving 0.05 rad/s below its velocity limit (toward it,
+    """``VelocityLimits(horizon=h)``: a joint moving 0.05 rad/s below its velocity limit (toward it,
     then away from the other bound) may accelerate at most (q̇_max − q̇)/h toward it; a posture
     task pulling hard meets that bound; without the option the acceleration is larger."""
     contacts = [foot_contact(robot, "left"), foot_contact(robot, "right")]
@@ -1021,7 +1021,7 @@ def test_velocity_limits_bound_the_acceleration(robot):
         target[iq] += sign * 1.0
         tasks = [ComTask(robot.com.copy(), kp=50.0), PostureTask(robot, target, joints=[name], kp=400.0, kd=0.0, weight=1.0)]
         free = wbc.QPController(robot, contacts, tasks).compute(q, v)
-        lim = wbc.QPController(robot, contacts, tasks, velocity_limits=True, limit_horizon=h).compute(q, v)
+        lim = wbc.QPController(robot, contacts, tasks, limits=[wbc.VelocityLimits(horizon=h)]).compute(q, v)
         bound = 0.05 / h  # (q̇_max − |q̇|)/h toward the bound
         assert sign * free.qdd[iv] > bound + 1.0, (name, free.qdd[iv])
         assert lim.status.ok, lim.status.message

@@ -1,45 +1,22 @@
-"""The paper's closed-form controller, §III, eq. (21)–(40).
+"""The paper's closed-form controller, §III, eq. (21)–(40), in the torque space of
+:mod:`wbc.formulation` (Y τ = r is (23) times Λ⁻¹).
 
-Per step, in the torque space of :mod:`wbc.formulation` (Y τ = r is (23) times Λ⁻¹):
+1. Task torque (29)–(30): (J^k)ᵀ = W_ε⁻¹ Xᵀ (X W_ε⁻¹ Xᵀ)⁻¹, the least ½ τᵀ W_ε τ with X τ = F,
+   W_ε = W + ε (tr W / k) I (W is singular when the contacts over-constrain the virtual
+   joints; the same ε as the QP's). Force tasks are stacked with the motion rows.
+2. Null-space posture (32)–(34): Γ = (J^k)ᵀF + (N^k)ᵀΓ₀, Γ₀ the torque of least total
+   acceleration energy (``energy="torque"``: the paper's Γ₀ = 0) plus the lower-priority tasks'
+   damped least squares.
+3. Reaction-force control (35)–(40): the contact conditions f_c violates are set to their
+   bounds by the torque of least W_ε-energy that leaves the task unchanged (X Γ_contact = 0);
+   when both cannot hold the contacts win and the residual is reported.
 
-1. Task torque (29)–(30). Among the τ with X τ = F (X = J̄ᵀSᵀ, F = Λ f* + μ + p), take the one
-   of least acceleration energy E_a = ½ τᵀ W τ (26). W = S M Sᵀ is singular whenever the
-   contacts over-constrain the six virtual joints (double support: 12 − 6 = 6 torque
-   directions only change internal contact forces); the paper resolves this by "minimizing
-   an additional quantity, e.g. the 2-norm of torque". We minimise
-   ½ τᵀ W_ε τ,  W_ε = W + ε (tr W / k) I,  giving the generalised inverse
-       (J^k)ᵀ = W_ε⁻¹ Xᵀ (X W_ε⁻¹ Xᵀ)⁻¹,
-   which tends to the minimum-norm energy minimiser W⁺Xᵀ(XW⁺Xᵀ)⁻¹ as ε → 0 (rows of X lie
-   in the range of W) and is exactly what the QP with the same ε returns (tests compare).
-   Force tasks (G f_c = t) are stacked with the motion rows: they act in the internal-force
-   space and their torque does not disturb the motion when that space suffices.
-2. Null-space posture (32)–(34), the second and last level: Γ = (J^k)ᵀF + (N^k)ᵀ Γ₀,
-   (N^k)ᵀ = I − (J^k)ᵀ X, every task below the top priority in one Γ₀. Without
-   posture task Γ₀ = W_ε⁻¹ S M (b + g), the torque of least *total* acceleration energy
-   ½ q̈ᵀAq̈ (it holds the free limbs against gravity; ``energy="torque"`` gives the paper's
-   literal Γ₀ = 0 and lets them fall, compliant); lower-priority tasks add their energy-
-   weighted damped least-squares torque. (N^k)ᵀ removes anything of Γ₀ that would change the
-   task acceleration or the force tasks.
-3. Reaction-force control (35)–(40): predict f_c (35); select the contact conditions it
-   violates (S_c of (37), here rows of C f ≤ d so that friction-pyramid faces and CoP bounds
-   are handled like single components); set them to their bounds (38) and add the torque
-   Γ_contact of (40) that makes that change. Γ_contact minimises ½ τᵀ W_ε τ (zero when it lies
-   in null(W): pure internal forces, no motion) subject to the change *and* to leaving the
-   task unchanged (X Γ_contact = 0, the paper's compensation "in the null space of the
-   contact force control"); when both cannot hold, the contacts win and the task residual is
-   reported. Conditions once selected stay selected; this repeats until none is violated.
-
-Cost. A step is a handful of LAPACK/BLAS calls made directly (no scipy wrapper checks): one
-``dposv`` factors W_ε and solves W_ε⁻¹[Bᵀ, S M (b + g)] (the task map and τ_b together), one
-``dposv`` on B W_ε⁻¹ Bᵀ (m × m), one ``dsyrk`` + ``dposv`` for the posture's normal equations,
-and one product C f_c for the contact conditions; clipping costs nothing more unless a
-condition is violated. The unactuated-row test is screened by a bound (no J M product).
+The derivations and the cost of a step: docs/controllers.md.
 """
 
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 from scipy.linalg.blas import dsyrk as _dsyrk
@@ -49,7 +26,7 @@ from scipy.linalg.lapack import dpotrs as _dpotrs
 
 from .controller import Controller
 from .exceptions import ActuatorDeficiencyError, SingularTaskError, WbcError
-from .result import ControlStatus, fast_report
+from .result import ControlStatus
 
 #: Default ε of W_ε (relative to the mean diagonal of W).
 DEFAULT_REGULARIZATION = 1e-6
@@ -142,21 +119,21 @@ class ClosedFormController(Controller):
     regularization : ε of W_ε (see the module docstring).
     clip : apply reaction-force control (35)–(40).
     posture_damping : δ of the lower-priority tasks' damped least squares, (Y₀ᵀY₀ + λ W_ε) Γ₀ =
-        Y₀ᵀ(r₀ − Y₀τ) with λ = δ ‖Y₀‖²_F / rows (default 1e-4: with 1e-3 the standing robot's
-        arms, after a 100 N push, came to rest on their joint limits at 44 % of the steps, none
-        with 1e-4; ``tests/test_stand.py`` checks both).
-    collisions : not supported (collision avoidance is a set of inequality rows: use
-        :class:`~wbc.qp.QPController`); anything but ``None`` raises :class:`~wbc.WbcError`.
+        Y₀ᵀ(r₀ − Y₀τ) with λ = δ ‖Y₀‖²_F / (rows of Y₀) (default 1e-4: a larger δ lets the arms
+        of the standing robot drift onto their joint limits after a push, docs/controllers.md;
+        ``tests/test_stand.py`` checks both).
+    limits : not supported (limits are inequality rows, which the closed form cannot enforce:
+        use :class:`~wbc.qp.QPController`); anything but an empty list raises :class:`~wbc.WbcError`.
     """
 
     solver_name = "closed_form"
 
     def __init__(self, robot, contacts=(), tasks=(), *, regularization: float = DEFAULT_REGULARIZATION,
                  clip: bool = True, max_clip_iterations: int = 12, posture_damping: float = 1e-4,
-                 energy: str = "total", collisions=None):
-        if collisions is not None:
-            raise WbcError("collision avoidance is a set of inequality rows on q̈, which the closed form cannot "
-                           "enforce: use QPController(..., collisions=...)")
+                 energy: str = "total", limits=()):
+        if limits:
+            raise WbcError("limits (joint, velocity, collision) are inequality rows, which the closed form cannot "
+                           "enforce: use QPController(..., limits=[...])")
         super().__init__(robot, contacts, tasks)
         if energy not in ("total", "torque"):
             raise WbcError(f"energy must be 'total' or 'torque', got {energy!r}")
@@ -167,22 +144,11 @@ class ClosedFormController(Controller):
         self.posture_damping = float(posture_damping)
         self._f = None  # (τ, f_c(τ)) of the last solve when it has them: the report reuses f_c
 
-    def compute(self, q, v):
-        t0 = time.perf_counter()
-        prob, timings = self._prepare(q, v)
-        t1 = time.perf_counter()
-        status = ControlStatus(solver=self.solver_name)
+    def _solve_step(self, prob, status: ControlStatus):
         self._f = None
         tau = self._solve(prob, status)
-        t2 = time.perf_counter()
-        timings["solve"] = (t2 - t1) * 1e6
         f = self._f
-        res = fast_report(tau, prob, self.contacts, status, f[1] if f is not None and f[0] is tau else None)
-        t3 = time.perf_counter()
-        timings["report"] = (t3 - t2) * 1e6
-        timings["total"] = (t3 - t0) * 1e6 + timings["model_update_before"]
-        status.timings_us = timings
-        return res
+        return tau, (f[1] if f is not None and f[0] is tau else None)
 
     # ------------------------------------------------------------------------
     @staticmethod

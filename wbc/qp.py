@@ -1,74 +1,17 @@
 """The closed form and its contact-force clipping as one quadratic program (§III as a QP).
 
-Variables: the k actuated torques τ = Γ^k only (the paper's own unknowns, and the smallest
-QP: 32 variables on Talos against 32 + 38 + 12 for (τ, q̈, f_c) stacked; q̈ and f_c are affine
-in τ through (9)–(10), see :mod:`wbc.formulation`). Per priority level ℓ (0 first):
+Variables: the k actuated torques τ only (q̈ and f_c are affine in τ, :mod:`wbc.formulation`).
+Per priority level ℓ (0 first):
 
-    min_τ   η E(τ) + Σ_{soft i ∈ ℓ} w_i ‖Y_i τ − r_i‖² + ½ ρ_ℓ ‖τ − τ_b‖²
-    s.t.    Y_j τ = r_j                  hard tasks of level ℓ
-            L_ℓ τ = L_ℓ τ*               the tasks of levels < ℓ keep what they achieved
-            C (F_τ τ + f₀) ≤ d           contact conditions of Fig. 2 (pyramid, CoP, torsion)
-            |τ| ≤ τ_max                  actuator limits (box)
-            q̈_min ≤ q̈(τ) ≤ q̈_max        optional joint position / velocity limits on q̈
+    min_τ   η E(τ) + Σ_{soft i ∈ ℓ} w_i ‖Y_i τ − r_i‖² + ½ ρ ‖τ − τ_b‖²
+    s.t.    Y_j τ = r_j (hard tasks of ℓ),  L_ℓ τ = L_ℓ τ* (what the levels above achieved),
+            C (F_τ τ + f₀) ≤ d (contacts, Fig. 2),  |τ| ≤ τ_max,  the rows of ``limits``
 
-Energy. E(τ) = ½ q̈ᵀ A q̈ is the acceleration energy (24) of the whole motion, bias included
-(``energy="total"``): since M A M = M and M A q̈₀ = −M (b + g),
-
-    E(τ) = ½ τᵀ W τ − τᵀ S M (b + g) + const = ½ (τ − τ_b)ᵀ W (τ − τ_b) + const,
-
-with the rest torque τ_b = W_ε⁻¹ S M (b + g), W_ε = W + ε (tr W / k) I: the torque that holds
-the robot as still as the contacts allow (gravity and bias compensation). ``energy="torque"``
-drops the bias (τ_b = 0): the paper's (26) E_a = ½ τᵀWτ literally.
-
-Regularisation. W is singular whenever the contacts over-constrain the six virtual joints
-(double support: 12 − 6 = 6 torque directions only change internal contact forces), so the
-energy alone does not fix τ. As the paper suggests, a small torque norm picks one solution,
-centred on τ_b. Default (``regularization_scale="energy"``): ρ = η ε tr(W)/k, the closed
-form's own ε, so that H₀ + ρI = η W_ε and the objective is exactly the closed form's
-½ τᵀ η W_ε τ − η τᵀ S M (b + g) (no τ_b to compute: (η W_ε) τ_b = η S M (b + g)). For hard
-tasks and inactive inequalities the optimum is then the closed form (J^k)ᵀF + (N^k)ᵀΓ₀ of
-:class:`~wbc.closed_form.ClosedFormController` with the same ε (tests: 1e-6 relative), and
-with soft tasks the regulariser stays negligible against every task: the internal forces are
-free to serve the contact conditions, as in the paper. The price is conditioning: with soft
-posture rows on light joints the internal-force curvature is ~1e-10 of the largest, which the
-ProxSuite settings of :class:`~wbc.solvers.ProxSuiteBackend` resolve (DAQP, exact, needs
-nothing). ``regularization_scale="level"`` takes ε relative to the level's whole Hessian,
-ρ = ε tr(ηW + Σ w YᵀY)/k: well conditioned (any solver, loose tolerances), identical for hard
-tasks only, but with soft tasks ρ can reach the curvature of a CoM task (tr H is dominated by
-the posture rows of the wrists and grippers), and it then visibly trades task accuracy
-against internal forces (measured: a ramped foot release ends with 0.55 m/s² of CoM error and
-a 41 N·m torque jump at the removal, against 0.001 m/s² and 0.9 N·m by default).
-
-Scaling. Each level's (H, g) is divided by its mean curvature tr(H)/k before the solver sees
-it, so the back-ends' absolute tolerances are relative to the problem.
-
-Solving. Each level first computes its minimiser under its equalities alone (KKT with every
-inequality inactive: a Cholesky factor of H, and one of A H⁻¹ Aᵀ with hard tasks or the locks
-of higher levels, :func:`~wbc.solvers.inactive_set_solution`). When that point satisfies every
-inequality it is the level's exact optimum and the back-end is not called. Otherwise the level
-tries the active set of its last back-end solution (:func:`~wbc.solvers.active_set_solution`:
-those inequalities as equalities; accepted when every inequality holds and every multiplier
-has its sign, the exact KKT point again): between two steps 1 ms apart the active set rarely
-changes. Only when both fail does the back-end solve the level (``inactive_shortcut=False``
-always calls it). In the simulations' ``metrics.json`` (``qp_direct_fraction``, both direct
-answers): the 10-step walk 99 % of the steps (83 % with the inactive set alone,
-``--no-warm-active-set``).
-
-Failures (each named in ``status.message``; the command is never NaN):
-
-- hard tasks infeasible at a level (with the contacts, the torque limits or the levels above):
-  they become soft with weight ``relax_weight`` (the contacts and limits win), the level is
-  re-solved, ``status.relaxed`` is set, ``status.ok`` is False and the message names the
-  relaxed tasks and the constraint set they conflict with; ``status.task_residuals`` shows by
-  how much they miss.
-- the problem without any hard task infeasible (the contact conditions cannot hold within the
-  torque limits, a contact that cannot be realised), or a solver failure: the documented safe
-  command (:meth:`QPController.safe_command`), blended from the last good torque over
-  ``fallback_blend_steps`` steps so the command does not jump; ``status.fallback`` is True.
-
-The diagnosis re-solves without each constraint set (only on failing steps) with DAQP, which
-proves infeasibility exactly in a few iterations; ProxSuite's own failures are bounded in
-iterations and double-checked by DAQP (see :class:`~wbc.solvers.ProxSuiteBackend`).
+with E the acceleration energy (24) and ρ the closed form's ε. Each level first tries the
+exact-KKT answers of :mod:`wbc.kkt`, then its back-end (:mod:`wbc.backends`); an infeasible
+level relaxes its hard tasks, then its relaxable limits, then falls back to the safe command
+(never NaN, ``status`` says why). The energy, the regularisation, the scaling, the shortcut
+and the failures: docs/controllers.md.
 """
 
 from __future__ import annotations
@@ -81,19 +24,14 @@ import scipy.linalg as sla
 from scipy.linalg.lapack import dpotrf as _dpotrf
 from scipy.linalg.lapack import dpotrs as _dpotrs
 
+from .backends import make_backend
 from .closed_form import DEFAULT_REGULARIZATION
 from .controller import Controller
 from .exceptions import WbcError, check_vector
-from .result import ControlResult, ControlStatus, fast_report
-from .solvers import (
-    ACTIVE_SET_STATUS,
-    INF,
-    active_set_of,
-    active_set_solution,
-    inactive_set_solution,
-    make_backend,
-    upper_cholesky,
-)
+from .kkt import ACTIVE_SET_STATUS, active_set_of, active_set_solution, inactive_set_solution, upper_cholesky
+from .limits import AccelerationBounds, JointLimits, LimitRows, acceleration_rows, check_limits
+from .qp_problem import INF, QPProblem
+from .result import ControlResult, ControlStatus
 
 
 class QPController(Controller):
@@ -110,13 +48,14 @@ class QPController(Controller):
         in single support; with 1 the tasks lag. The ladder keeps the 1e-3 it was designed at).
     regularization : ε (shared with the closed form, see the module docstring).
     torque_limits : (k,) |τ| bounds; default the URDF's; ``False`` disables.
-    joint_limits, velocity_limits : bound q̈ so the joints stop before their position limits
-        (:func:`position_limit_accelerations`) / reach at most their velocity limits,
-        q̈ ≤ (q̇_max − q̇)/h, both with h = ``limit_horizon`` seconds.
-    collisions : a :class:`~wbc.collision.CollisionAvoidance`: rows d̈ ≥ −k_p(d − d_s) − k_d ḋ
-        for the pairs within its influence distance (see :mod:`wbc.collision`); when they make
-        a step infeasible they are relaxed to what the safe command achieves on each
-        (``status.relaxed``, the pairs named), never a failed step.
+    limits : a list of :mod:`wbc.limits` objects, each giving inequality rows on τ at every
+        step: :class:`~wbc.limits.JointLimits` (q̈ bounds that stop the joints before their
+        position limits), :class:`~wbc.limits.VelocityLimits` (at most their velocity limits),
+        a :class:`~wbc.collision.CollisionAvoidance` (rows d̈ ≥ −k_p(d − d_s) − k_d ḋ for the
+        pairs within its influence distance; when they make a step infeasible they are
+        relaxed to what the safe command achieves on each, ``status.relaxed``, never a failed
+        step). ``joint_limits`` (attribute): whether a JointLimits is in the list; setting it
+        adds ``JointLimits()`` or removes them.
     relax_weight : weight of hard tasks turned soft when the hard problem is infeasible.
     fallback_blend_steps : steps over which the fallback blends from the last good torque.
     solver_options : keywords for the back-end (e.g. ``{"eps_abs": 1e-7}`` for ProxSuite).
@@ -135,18 +74,18 @@ class QPController(Controller):
         competes with the soft tasks; see the module docstring).
 
     After :meth:`compute`: ``last_result`` (the :class:`ControlResult`), ``last_tau`` (the last
-    torque that solved the QP) and, after a failed solve, ``last_failed_qp`` (the scaled
-    (H, g, A, b, C, l, u, lb, ub) the back-end rejected, for post-mortem inspection).
+    torque that solved the QP) and, after a failed solve, ``last_failed_qp`` (the arrays of the
+    scaled :class:`~wbc.qp_problem.QPProblem` the back-end rejected and its status, for
+    post-mortem inspection).
     """
 
     solver_name = "proxsuite"
 
     def __init__(self, robot, contacts=(), tasks=(), *, solver: str = "proxsuite", energy: str = "total",
                  energy_weight: float = 0.1, regularization: float = DEFAULT_REGULARIZATION,
-                 torque_limits=None, joint_limits: bool = False, velocity_limits: bool = False,
-                 limit_horizon: float = 0.05, relax_weight: float = 1e4, fallback_blend_steps: int = 20,
+                 torque_limits=None, limits=(), relax_weight: float = 1e4, fallback_blend_steps: int = 20,
                  solver_options: dict | None = None, diagnose: bool = True, regularization_scale: str = "energy",
-                 inactive_shortcut: bool = True, warm_active_set: bool = True, collisions=None):
+                 inactive_shortcut: bool = True, warm_active_set: bool = True):
         super().__init__(robot, contacts, tasks)
         if energy not in ("total", "torque"):
             raise WbcError(f"energy must be 'total' or 'torque', got {energy!r}")
@@ -171,17 +110,9 @@ class QPController(Controller):
                 raise WbcError("torque_limits must be >= 0")
         if self.torque_limits is not None:
             self.torque_limits = np.where(np.isfinite(self.torque_limits), self.torque_limits, 1e6)
-        self.joint_limits = joint_limits
-        self.velocity_limits = velocity_limits
-        if collisions is not None:
-            if not callable(getattr(collisions, "acceleration_rows", None)):
-                raise WbcError(f"collisions must be a wbc.collision.CollisionAvoidance (rows J q̈ ≥ lower), "
-                               f"got {type(collisions).__name__}")
-            if getattr(collisions, "robot", robot) is not robot:
-                raise WbcError("collisions was built for another Robot than the controller's")
-        self.collisions = collisions
-        self._n_collision_rows = 0
-        self.limit_horizon = float(limit_horizon)
+        self.limits = check_limits(robot, limits)
+        self._n_relaxable = 0  # this step's relaxable rows: the last ones of (C, u, l)
+        self._relaxable: list = []  # (limit, first row, row count) of each
         self.relax_weight = float(relax_weight)
         self.fallback_blend_steps = int(fallback_blend_steps)
         self.diagnose = bool(diagnose)
@@ -225,66 +156,69 @@ class QPController(Controller):
         self.last_result = None
         self._failures = 0
 
+    @property
+    def joint_limits(self) -> bool:
+        """Whether a :class:`~wbc.limits.JointLimits` is among ``limits`` (settable: True adds
+        ``JointLimits()`` when there is none, False removes every one)."""
+        return any(isinstance(lim, JointLimits) for lim in self.limits)
+
+    @joint_limits.setter
+    def joint_limits(self, on: bool) -> None:
+        if on and not self.joint_limits:
+            self.limits.insert(0, JointLimits())
+        elif not on:
+            self.limits = [lim for lim in self.limits if not isinstance(lim, JointLimits)]
+
     # ------------------------------------------------------------------------
-    def compute(self, q, v):
-        """One control step at (q, v): the torque τ^k and its predicted q̈, f_c, status."""
-        t0 = time.perf_counter()
-        prob, timings = self._prepare(q, v)
-        t1 = time.perf_counter()
-        status = ControlStatus(solver=self.solver_name)
+    def _solve_step(self, prob, status: ControlStatus):
+        """The levels (:meth:`_solve_levels`); when they fail, the relaxed limits, then the
+        fallback (:meth:`_fallback`)."""
         self._qp_time = 0.0
         C, u, l = self._inequalities(prob)
         tau = self._solve_levels(prob, C, u, l, status)
-        if tau is None and self._n_collision_rows:
-            tau = self._relax_collisions(prob, C, u, l, status)
+        if tau is None and self._n_relaxable:
+            tau = self._relax_limits(prob, C, u, l, status)
         if tau is None:
             tau = self._fallback(prob, C, u, l, status)
         else:
             self.last_tau = tau
             self._failures = 0
-        t2 = time.perf_counter()
-        res = self._report(tau, prob, status)
-        t3 = time.perf_counter()
-        solve = (t2 - t1) * 1e6
-        timings["solve"] = solve
-        timings["qp_solver"] = self._qp_time * 1e6
-        timings["qp_setup"] = solve - timings["qp_solver"]
-        timings["report"] = (t3 - t2) * 1e6
-        timings["total"] = (t3 - t0) * 1e6 + timings["model_update_before"]
-        status.timings_us = timings
-        self.last_result = res
-        return res
+        return tau, None
 
-    def _call(self, key, H, g, A, b, C, u, lb, ub, l=None, shortcut=False):
-        """One back-end solve of min ½xᵀHx + gᵀx s.t. Ax = b, l ≤ Cx ≤ u (l None: −∞), box;
-        with ``shortcut`` (the control levels) and :attr:`inactive_shortcut`, first the exact
-        optimum when no inequality is active (:func:`~wbc.solvers.inactive_set_solution`)."""
+    def _solve_parts(self, timings: dict) -> None:
+        """``qp_solver``: the exact-KKT answers and back-end calls; ``qp_setup``: the rest of ``solve``."""
+        timings["qp_solver"] = self._qp_time * 1e6
+        timings["qp_setup"] = timings["solve"] - timings["qp_solver"]
+
+    def _solve_qp(self, key, problem: QPProblem, shortcut: bool = False):
+        """One solve of ``problem`` by the back-end of ``key``; with ``shortcut`` (the control
+        levels) and :attr:`inactive_shortcut`, first the exact-KKT answers of :mod:`wbc.kkt`
+        (no active inequality, then the last back-end solution's active set)."""
         t = time.perf_counter()
         direct = shortcut and self.inactive_shortcut
         sol = None
         if direct:
             previous = self._active.get(key) if self.warm_active_set else None
             # H's factor, shared by both attempts (None, H not positive definite: the back-end)
-            U = upper_cholesky(H)
+            U = upper_cholesky(problem.H)
             # the path that answered this level last comes first (an active set tends to
             # persist for many steps, and so does its absence)
             if U is not None and previous is not None and self._last_direct.get(key) == ACTIVE_SET_STATUS:
-                sol = active_set_solution(H, g, A, b, C, u, lb, ub, l, previous, U=U)
+                sol = active_set_solution(problem, previous, U=U)
                 if sol is None:
-                    sol = inactive_set_solution(H, g, A, b, C, u, lb, ub, l, U=U)
+                    sol = inactive_set_solution(problem, U=U)
             elif U is not None:
-                sol = inactive_set_solution(H, g, A, b, C, u, lb, ub, l, U=U)
+                sol = inactive_set_solution(problem, U=U)
                 if sol is None and previous is not None:
-                    sol = active_set_solution(H, g, A, b, C, u, lb, ub, l, previous, U=U)
+                    sol = active_set_solution(problem, previous, U=U)
             self._last_direct[key] = sol.status if sol is not None else None
         if sol is None:
-            sol = self._backend(key).solve(H, g, A, b, C, u, lb, ub, l=l)
+            sol = self._backend(key).solve(problem)
             if direct and sol.ok:  # tried first at the next step (see active_set_solution)
-                self._active[key] = active_set_of(sol.x, C, u, lb, ub, l)
+                self._active[key] = active_set_of(sol.x, problem)
         self._qp_time += time.perf_counter() - t
         if not sol.ok:
-            self.last_failed_qp = {"H": H, "g": g, "A": A, "b": b, "C": C, "l": l, "u": u, "lb": lb, "ub": ub,
-                                   "status": sol.status}
+            self.last_failed_qp = {**problem.arrays(), "status": sol.status}
         return sol
 
     # ---------------------------------------------------------------- pieces
@@ -305,57 +239,38 @@ class QPController(Controller):
         return _dpotrs(U, rhs, lower=0)[0]
 
     def _inequalities(self, prob):
-        """(C, u, l) of l ≤ C τ ≤ u: the contact conditions (l = −∞) and the optional q̈ bounds;
-        l is None when every row is one-sided."""
-        rows, rhs = [], []
+        """(C, u, l) of l ≤ C τ ≤ u: the contact conditions (l = −∞), then the limits' rows
+        (every :class:`~wbc.limits.AccelerationBounds` intersected into one set, then the
+        others, the relaxable ones last); l is None when every row is one-sided."""
+        parts = []
         if prob.C is not None:
-            rows.append(prob.C @ prob.F_tau)
-            rhs.append(prob.d - prob.C @ prob.f0)
-        if self.joint_limits or self.velocity_limits:
+            parts.append(LimitRows(prob.C @ prob.F_tau, prob.d - prob.C @ prob.f0))
+        self._n_relaxable = 0
+        self._relaxable = []
+        if self.limits:
             robot = self.robot
-            idx = robot.actuated_dofs
-            h = self.limit_horizon
-            qj = robot.q[7:] if robot.floating_base else robot.q
-            vj = robot.v[idx]
-            lo = np.full(len(idx), -INF)
-            hi = np.full(len(idx), INF)
-            if self.joint_limits:
-                qmin = robot.model.lowerPositionLimit[-len(idx):]
-                qmax = robot.model.upperPositionLimit[-len(idx):]
-                plo, phi = position_limit_accelerations(qj[-len(idx):], vj, qmin, qmax, h)
-                lo = np.maximum(lo, plo)
-                hi = np.minimum(hi, phi)
-            if self.velocity_limits:
-                vmax = robot.model.velocityLimit[idx]
-                lo = np.maximum(lo, (-vmax - vj) / h)
-                hi = np.minimum(hi, (vmax - vj) / h)
-            lo = np.minimum(lo, hi)
-            q0 = prob.cd.qdd0[idx]
-            # two-sided rows lo ≤ q̈ ≤ hi (the back-ends' l ≤ C τ ≤ u), not a row and its
-            # negation: with the torque box, ProxSuite stalls on such pairs (1000+ iterations
-            # on problems where no inequality is active; DAQP solves them at once)
-            n_contact = len(rhs[0]) if rhs else 0
-            rows.append(prob.MS[getattr(robot, "actuated_index", idx)])  # a view when contiguous
-            rhs.append(hi - q0)
-            lower = np.concatenate([np.full(n_contact, -INF), lo - q0])
+            bounds = [lim for lim in self.limits if isinstance(lim, AccelerationBounds)]
+            if bounds:
+                parts.append(acceleration_rows(robot, prob, bounds))
+            others = [lim for lim in self.limits if not isinstance(lim, AccelerationBounds)]
+            others.sort(key=lambda lim: bool(lim.relaxable))  # the relaxable rows at the end
+            for lim in others:
+                rows = lim.rows(robot, prob)
+                if rows is None or not len(rows.u):
+                    continue
+                if lim.relaxable:
+                    self._relaxable.append((lim, self._n_relaxable, len(rows.u)))
+                    self._n_relaxable += len(rows.u)
+                parts.append(rows)
+        if not parts:
+            return np.zeros((0, self.robot.k)), np.zeros(0), None
+        if len(parts) == 1:
+            C, u, lower = parts[0].C, parts[0].u, parts[0].l
         else:
+            C, u = np.concatenate([p.C for p in parts]), np.concatenate([p.u for p in parts])
             lower = None
-        self._n_collision_rows = 0
-        if self.collisions is not None:
-            # J q̈ ≥ lower with q̈ = M Sᵀ τ + q̈₀, as −J M Sᵀ τ ≤ J q̈₀ − lower (one-sided rows)
-            Jd, lo_d = self.collisions.acceleration_rows(self.robot)
-            if len(lo_d):
-                rows.append(-(Jd @ prob.MS))
-                rhs.append(Jd @ prob.cd.qdd0 - lo_d)
-                if lower is not None:
-                    lower = np.concatenate([lower, np.full(len(lo_d), -INF)])
-                self._n_collision_rows = len(lo_d)
-        if not rows:
-            C, u = np.zeros((0, self.robot.k)), np.zeros(0)
-        elif len(rows) == 1:
-            C, u = rows[0], rhs[0]
-        else:
-            C, u = np.concatenate(rows), np.concatenate(rhs)
+            if any(p.l is not None for p in parts):
+                lower = np.concatenate([p.l if p.l is not None else np.full(len(p.u), -INF) for p in parts])
         if len(u) and not u.max() < INF:  # an f_max = inf bound (or NaN: left for the solver to reject)
             u = np.minimum(u, INF)
         if lower is not None:
@@ -390,19 +305,19 @@ class QPController(Controller):
         g *= s
         return H, g
 
-    def _rows(self, prob, rows_list, weight=None):
-        """(Y, r, w) of a list of TaskRows stacked, or of ``prob.row_tasks`` itself (every task:
+    def _stack_rows(self, prob, task_rows, weight=None):
+        """(Y, r, w) of a list of TaskRows stacked, or of ``prob.stacked_tasks`` itself (every task:
         the problem's ``Y_all``, the weights in its row order), or (None, None, None)."""
-        if not rows_list:
+        if not task_rows:
             return None, None, None
-        if rows_list is prob.row_tasks:  # every task, as tasks: the stacked rows
-            Y, r, tasks, counts = prob.Y_all, prob.r_all, rows_list, prob.row_counts
+        if task_rows is prob.stacked_tasks:  # every task, as tasks: the stacked rows
+            Y, r, tasks, counts = prob.Y_all, prob.r_all, task_rows, prob.task_dims
         else:
-            if len(rows_list) == 1:
-                Y, r = rows_list[0].Y, rows_list[0].r
+            if len(task_rows) == 1:
+                Y, r = task_rows[0].Y, task_rows[0].r
             else:
-                Y, r = np.concatenate([rows.Y for rows in rows_list]), np.concatenate([rows.r for rows in rows_list])
-            tasks, counts = [rows.task for rows in rows_list], [len(rows.r) for rows in rows_list]
+                Y, r = np.concatenate([rows.Y for rows in task_rows]), np.concatenate([rows.r for rows in task_rows])
+            tasks, counts = [rows.task for rows in task_rows], [len(rows.r) for rows in task_rows]
         eta = self.energy_weight
         if weight is None:
             key = (eta, *[(task.weight, m) for task, m in zip(tasks, counts)])
@@ -432,11 +347,11 @@ class QPController(Controller):
         self._tau_b = tau_b
         lim = self.torque_limits
         lb, ub = (None, None) if lim is None else (-lim, lim)
-        row_tasks = prob.row_tasks
-        prios = {task.priority for task in row_tasks}
-        if len(prios) <= 1 and not any(task.hard for task in row_tasks):
+        stacked_tasks = prob.stacked_tasks
+        prios = {task.priority for task in stacked_tasks}
+        if len(prios) <= 1 and not any(task.hard for task in stacked_tasks):
             # one level of soft tasks (the usual case): the stacked rows, no TaskRows needed
-            levels = [(next(iter(prios)) if prios else 0, row_tasks)]
+            levels = [(next(iter(prios)) if prios else 0, stacked_tasks)]
         else:
             tasks = prob.tasks
             levels = [(p, [rows for rows in tasks if rows.task.priority == p]) for p in sorted(prios)]
@@ -446,9 +361,9 @@ class QPController(Controller):
         nolevel = np.zeros((0, k))
         nob = np.zeros(0)
         for li, (level, here) in enumerate(levels):
-            hard = [rows for rows in here if rows.task.hard] if here is not row_tasks else []
+            hard = [rows for rows in here if rows.task.hard] if here is not stacked_tasks else []
             soft = [rows for rows in here if not rows.task.hard] if hard else here
-            H, g = self._objective(H0, g0, *self._rows(prob, soft), tau_b)
+            H, g = self._objective(H0, g0, *self._stack_rows(prob, soft), tau_b)
             if hard or lock_A is not None:
                 eq = ([lock_A] if lock_A is not None else []) + [rows.Y for rows in hard]
                 eqb = ([lock_b] if lock_b is not None else []) + [rows.r for rows in hard]
@@ -456,20 +371,20 @@ class QPController(Controller):
                 b = np.concatenate(eqb) if len(eqb) > 1 else eqb[0]
             else:
                 A, b = nolevel, nob
-            sol = self._call((li, False), H, g, A, b, C, u, lb, ub, l, shortcut=True)
+            sol = self._solve_qp((li, False), QPProblem(H, g, A, b, C, u, lb, ub, l), shortcut=True)
             status.iterations += sol.iterations
             status.qp_status = sol.status
             if not sol.ok and hard:
                 # the contacts, limits and higher levels win: hard tasks become soft
-                Ys, rs, ws = self._rows(prob, soft)
-                Yh, rh, wh = self._rows(prob, hard, self.relax_weight)
+                Ys, rs, ws = self._stack_rows(prob, soft)
+                Yh, rh, wh = self._stack_rows(prob, hard, self.relax_weight)
                 if Ys is not None:
                     Yh, rh, wh = np.concatenate([Ys, Yh]), np.concatenate([rs, rh]), np.concatenate([ws, wh])
                 Hr, gr = self._objective(H0, g0, Yh, rh, wh, tau_b)
                 A = lock_A if lock_A is not None else nolevel
                 b = lock_b if lock_b is not None else nob
                 first = sol
-                sol = self._call((li, True), Hr, gr, A, b, C, u, lb, ub, l)
+                sol = self._solve_qp((li, True), QPProblem(Hr, gr, A, b, C, u, lb, ub, l))
                 status.iterations += sol.iterations
                 status.qp_status = sol.status
                 if sol.ok:
@@ -504,15 +419,15 @@ class QPController(Controller):
         empty_C, empty_u = np.zeros((0, k)), np.zeros(0)
         Ah = np.concatenate([rows.Y for rows in hard])
         bh = np.concatenate([rows.r for rows in hard])
-        if not self._call(("probe", "alone"), Hp, gp, Ah, bh, empty_C, empty_u, None, None).ok:
+        if not self._solve_qp(("probe", "alone"), QPProblem(Hp, gp, Ah, bh, empty_C, empty_u)).ok:
             return "they contradict each other (dependent rows asking for different accelerations)"
         if lock_A is not None:
-            if not self._call(("probe", "levels"), Hp, gp, A, b, empty_C, empty_u, None, None).ok:
+            if not self._solve_qp(("probe", "levels"), QPProblem(Hp, gp, A, b, empty_C, empty_u)).ok:
                 return "they conflict with the higher-priority levels"
             A, b = Ah, bh
-        if lb is not None and not self._call(("probe", "limits"), Hp, gp, A, b, empty_C, empty_u, lb, ub).ok:
+        if lb is not None and not self._solve_qp(("probe", "limits"), QPProblem(Hp, gp, A, b, empty_C, empty_u, lb, ub)).ok:
             return "they conflict with the torque limits"
-        if C.shape[0] and not self._call(("probe", "contacts"), Hp, gp, A, b, C, u, None, None, l).ok:
+        if C.shape[0] and not self._solve_qp(("probe", "contacts"), QPProblem(Hp, gp, A, b, C, u, l=l)).ok:
             return "they conflict with the contact conditions"
         return "they conflict with the contact conditions and torque limits together"
 
@@ -525,10 +440,11 @@ class QPController(Controller):
         none_A, none_b = np.zeros((0, k)), np.zeros(0)
         if not C.shape[0]:
             return "solver failure (no contact conditions, nothing infeasible)"
-        if not self._call(("probe", "contacts_only"), Hp, gp, none_A, none_b, C, u, None, None, l).ok:
+        if not self._solve_qp(("probe", "contacts_only"), QPProblem(Hp, gp, none_A, none_b, C, u, l=l)).ok:
             return ("the contact conditions cannot be met by any torque "
                     "(a contact that cannot be realised, e.g. f_min too large or inconsistent bounds)")
-        if lb is not None and not self._call(("probe", "contacts_limits"), Hp, gp, none_A, none_b, C, u, lb, ub, l).ok:
+        with_limits = QPProblem(Hp, gp, none_A, none_b, C, u, lb, ub, l)
+        if lb is not None and not self._solve_qp(("probe", "contacts_limits"), with_limits).ok:
             return "the contact conditions cannot hold within the torque limits"
         return "solver failure (the contact conditions and torque limits are feasible together)"
 
@@ -548,17 +464,16 @@ class QPController(Controller):
         else:
             g0 = -prob.SMnle  # = −W_ε τ_b, see _objective
         H, g = self._objective(prob.W, g0, None, None, None, tau_b)
-        sol = self._call(("safe",), H, g, np.zeros((0, k)), np.zeros(0), C, u, lb, ub, l)
+        sol = self._solve_qp(("safe",), QPProblem(H, g, np.zeros((0, k)), np.zeros(0), C, u, lb, ub, l))
         if sol.ok:
             return sol.x
         return tau_b if lim is None else np.clip(tau_b, -lim, lim)
 
-    def _relax_collisions(self, prob, C, u, l, status: ControlStatus):
-        """Re-solve with each collision row's bound lowered to what the safe command (computed
-        without the collision rows) achieves on it: that torque satisfies every row, so the
-        relaxed problem is feasible whenever the one without collision rows is."""
-        m = self._n_collision_rows
-        keep = C.shape[0] - m
+    def _relax_limits(self, prob, C, u, l, status: ControlStatus):
+        """Re-solve with each relaxable row's bound (a collision row) lowered to what the safe
+        command computed without those rows achieves on it: that torque satisfies every row,
+        so the relaxed problem is feasible whenever the one without them is."""
+        keep = C.shape[0] - self._n_relaxable
         C0, u0 = C[:keep], u[:keep]
         l0 = None if l is None else l[:keep]
         tau_s = self.safe_command(prob, C0, u0, l0)
@@ -571,9 +486,12 @@ class QPController(Controller):
         if tau is None:
             status.message = first_message
             return None
-        lowered = np.flatnonzero(u2[keep:] > u[keep:]).tolist()
-        pairs = self.collisions.last_pairs
-        names = [f"{pairs[i].first}-{pairs[i].second}" for i in lowered if i < len(pairs)]
+        lowered = np.flatnonzero(u2[keep:] > u[keep:])
+        names = []
+        for lim, first, count in self._relaxable:
+            mine = [int(i) - first for i in lowered if first <= i < first + count]
+            if mine:
+                names += lim.row_names(mine)
         status.ok = False
         status.relaxed = True
         msg = f"collision rows relaxed to the safe command's d̈ for {names} ({first_message})"
@@ -591,30 +509,6 @@ class QPController(Controller):
             return safe
         alpha = max(0.0, 1.0 - self._failures / self.fallback_blend_steps)
         return alpha * self.last_tau + (1 - alpha) * safe
-
-    # ------------------------------------------------------------- report
-    def _report(self, tau, prob, status: ControlStatus) -> ControlResult:
-        """q̈, f_c, task residuals and exact contact margins (:func:`wbc.result.fast_report`)."""
-        return fast_report(tau, prob, prob.cd.contacts, status)
-
-
-def position_limit_accelerations(q, v, q_min, q_max, h: float):
-    """(q̈_lo, q̈_hi): the accelerations that keep each joint inside [q_min, q_max],
-
-        q̈ ≤ k_p (q_max − q) − k_d q̇,   q̈ ≥ k_p (q_min − q) − k_d q̇,   k_p = 2/h²,  k_d = 2√k_p = 2√2/h,
-
-    a critically damped spring-damper toward each limit. When the upper bound binds, the
-    distance d = q_max − q follows d̈ + k_d ḋ + k_p d ≥ 0, whose impulse response
-    t e^{−λt} (λ = √k_p = √2/h) is non-negative: d then stays above the solution of the
-    equality, (d₀ + (ḋ₀ + λ d₀) t) e^{−λt}, which never crosses zero when q̇₀ ≤ λ d₀ (a joint
-    at rest inside its limits, or one that was not pressing on the bound). The end-point
-    bound over h, q(h) = q + q̇h + ½q̈h² ≤ q_max, i.e. k_d = 2/h, is the same spring with
-    damping ratio 1/√2: its joint overshoots by up to e^{−π} ≈ 4 % of the distance at which
-    it started pressing (9 mrad from 0.3 rad in the closed loop of tests/test_qp.py)."""
-    kp = 2.0 / h**2
-    kd = 2.0 * math.sqrt(kp)
-    damp = kd * v
-    return kp * (q_min - q) - damp, kp * (q_max - q) - damp
 
 
 def _row_basis(A: np.ndarray, rtol: float = 1e-10) -> np.ndarray:
