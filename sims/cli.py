@@ -16,6 +16,7 @@ import sys
 from pathlib import Path
 
 import wbc
+from wbc.robots import builtin_names
 
 from .perturb import Perturbations
 from .runner import PushSpec, RunConfig, Runner
@@ -23,7 +24,9 @@ from .summary import summary_lines
 
 
 def _common(p: argparse.ArgumentParser, duration: float) -> None:
-    p.add_argument("--robot", default="talos", choices=["talos", "g1"], help="robot model from example-robot-data")
+    p.add_argument("--robot", default="talos", metavar="NAME|FILE.toml",
+                   help=f"a robot description: a built-in one ({', '.join(builtin_names())}) or the path of a "
+                        "description file (docs/extending.md, 'Add a robot')")
     p.add_argument("--duration", type=float, default=duration,
                    help="simulated time [s] (default: the behaviour's own length)")
     p.add_argument("--push", action="append", default=[], metavar="LINK:FX,FY,FZ:DURATION:START",

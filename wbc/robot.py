@@ -433,62 +433,6 @@ def _place_on_ground(robot: Robot, q: np.ndarray) -> np.ndarray:
     return q
 
 
-def load_talos(**kwargs) -> Robot:
-    """PAL Talos (90 kg, n = 38, k = 32) with box collisions and the SRDF's half-sitting."""
-    d = example_robot_data_dir()
-    robot = load_urdf(
-        str(d / "talos_data" / "robots" / "talos_reduced_box.urdf"),
-        name="talos",
-        package_dirs=(str(d.parent.parent),),
-        srdf_path=str(d / "talos_data" / "srdf" / "talos.srdf"),
-        feet={"left": "left_sole_link", "right": "right_sole_link"},
-        foot_geometry={"left_sole_link": FootGeometry(0.21, 0.13), "right_sole_link": FootGeometry(0.21, 0.13)},
-        hands={"left": "gripper_left_base_link", "right": "gripper_right_base_link"},
-        **kwargs,
-    )
-    robot.sole_clearance = 0.003  # box bottom at z = -0.110 in leg_*_6_link, sole frame at -0.107
-    return robot
-
-
-def load_g1(**kwargs) -> Robot:
-    """Unitree G1 29-dof (33 kg, n = 35). Sole frames are added under the ankle-roll links at
-    the centre of the four collision spheres of each foot (17 cm × 5 cm support)."""
-    d = example_robot_data_dir()
-    robot = load_urdf(
-        str(d / "g1_description" / "urdf" / "g1_29dof_rev_1_0.urdf"),
-        name="g1",
-        package_dirs=(str(d.parent.parent),),
-        hands={"left": "left_rubber_hand", "right": "right_rubber_hand"},
-        **kwargs,
-    )
-    for side in ("left", "right"):
-        frame = f"{side}_sole_link"
-        robot.add_frame(frame, f"{side}_ankle_roll_link", translation=(0.035, 0.0, -0.035))
-        robot.feet[side] = frame
-        robot.foot_geometry[frame] = FootGeometry(0.17, 0.05)
-    q = robot.neutral()
-    bend = {"hip_pitch": -0.312, "knee": 0.669, "ankle_pitch": -0.363, "elbow": 0.6, "shoulder_roll": 0.0}
-    for jname in robot.model.names[2:]:
-        for key, val in bend.items():
-            if jname.endswith(f"{key}_joint"):
-                q[robot.model.joints[robot.model.getJointId(jname)].idx_q] = val
-    sh = robot.model.getJointId("left_shoulder_roll_joint")
-    q[robot.model.joints[sh].idx_q] = 0.2
-    q[robot.model.joints[robot.model.getJointId("right_shoulder_roll_joint")].idx_q] = -0.2
-    # bring the feet to ±9 cm (the straight-hip stance is ±11.9 cm, too wide for the 5 cm
-    # wide soles: the CoM would have to swing 12 cm each step), flat and parallel
-    targets = {}
-    data = robot.model.createData()
-    pin.framesForwardKinematics(robot.model, data, q)
-    for side, y in (("left", 0.09), ("right", -0.09)):
-        p = data.oMf[robot.frame_id(robot.feet[side])].translation.copy()
-        p[1] = y
-        targets[robot.feet[side]] = pin.SE3(np.eye(3), p)
-    q = _feet_ik(robot, q, targets)
-    robot.reference_postures["half_sitting"] = _place_on_ground(robot, q)
-    return robot
-
-
 def _feet_ik(robot: Robot, q: np.ndarray, targets: dict, iterations: int = 50) -> np.ndarray:
     """Joint configuration (base fixed) that puts the given frames at their world targets:
     damped Gauss-Newton on the frames' 6-D errors."""
@@ -512,16 +456,73 @@ def _feet_ik(robot: Robot, q: np.ndarray, targets: dict, iterations: int = 50) -
     return q
 
 
-_LOADERS = {"talos": load_talos, "g1": load_g1}
+def robot_from_description(desc, **kwargs) -> Robot:
+    """The :class:`Robot` of a :class:`~wbc.robots.RobotDescription`: the URDF with a free
+    flyer, the SRDF's postures, the added frames, feet, hands and sole geometry, and the
+    reference posture ``"half_sitting"`` with the lowest sole on the ground (z = 0)."""
+    from .robots import DescriptionError
 
-
-def load_robot(name: str, **kwargs) -> Robot:
-    """Ready-made robots from ``example-robot-data``: ``"talos"`` or ``"g1"``."""
+    erd = example_robot_data_dir()
+    kwargs.setdefault("passive_joints", desc.passive_joints)
+    robot = load_urdf(str(desc.urdf), name=desc.name, package_dirs=(str(erd.parent.parent), *desc.package_dirs),
+                      srdf_path=str(desc.srdf) if desc.srdf else None, hands=dict(desc.hands), **kwargs)
+    where = str(desc.source or desc.name)
     try:
-        loader = _LOADERS[name.lower()]
-    except KeyError:
-        raise WbcError(f"unknown robot {name!r}; available: {sorted(_LOADERS)}") from None
-    robot = loader(**kwargs)
-    if "half_sitting" in robot.reference_postures and robot.feet:
-        robot.reference_postures["half_sitting"] = _place_on_ground(robot, robot.reference_postures["half_sitting"])
+        _apply_description(robot, desc)
+    except UnknownFrameError as exc:
+        raise DescriptionError(f"{where}: {exc}") from None
+    robot.reference_postures["half_sitting"] = _place_on_ground(robot, _reference_posture(robot, desc, where, DescriptionError))
     return robot
+
+
+def _apply_description(robot: Robot, desc) -> None:
+    """The description's added frames, feet, hands and sole geometry onto ``robot``."""
+    for f in desc.added_frames:
+        R = None if f.rpy is None else pin.rpy.rpyToMatrix(*f.rpy)
+        robot.add_frame(f.name, f.parent, translation=f.translation, rotation=R)
+    for side, frame in desc.feet.items():
+        robot.frame_id(frame)  # an unknown frame is refused here, with near matches
+        robot.feet[side] = frame
+        robot.foot_geometry[frame] = FootGeometry(*desc.sole_size)
+    for frame in (desc.pelvis, desc.torso, desc.head, *robot.hands.values()):
+        if frame is not None:
+            robot.frame_id(frame)
+    robot.sole_clearance = desc.sole_clearance
+    robot.description = desc
+    robot.extra_collisions = [dict(c) for c in desc.collisions]
+
+
+def _reference_posture(robot: Robot, desc, where: str, error) -> np.ndarray:
+    """The description's posture: the SRDF's named one, or joint values over the neutral
+    posture, with the soles then moved to y = ±feet_y (flat, parallel) by inverse kinematics."""
+    if desc.posture_srdf is not None:
+        if desc.posture_srdf not in robot.reference_postures:
+            raise error(f"{where}: the SRDF has no posture {desc.posture_srdf!r}; it has {sorted(robot.reference_postures)}")
+        q = robot.reference_postures[desc.posture_srdf].copy()
+    else:
+        q = robot.neutral()
+    model = robot.model
+    for jname, value in desc.posture_joints.items():
+        if not model.existJointName(jname):
+            raise error(f"{where}: posture.joints names no joint of the model: {jname!r}; "
+                        f"similar: {robot._close_joint_names(jname)}")
+        q[model.joints[model.getJointId(jname)].idx_q] = value
+    if desc.posture_feet_y is not None:
+        data = model.createData()
+        pin.framesForwardKinematics(model, data, q)
+        targets = {}
+        for side, y in (("left", desc.posture_feet_y), ("right", -desc.posture_feet_y)):
+            p = data.oMf[robot.frame_id(robot.feet[side])].translation.copy()
+            p[1] = y
+            targets[robot.feet[side]] = pin.SE3(np.eye(3), p)
+        q = _feet_ik(robot, q, targets)
+    return q
+
+
+def load_robot(name_or_path, **kwargs) -> Robot:
+    """A robot from its description: a built-in name (``"talos"``, ``"g1"``, ... the TOML files
+    in ``wbc/robots/``) or the path of a description file (docs/extending.md, "Add a robot").
+    ``kwargs`` go to :func:`load_urdf` (e.g. ``passive_joints``)."""
+    from .robots import load_description
+
+    return robot_from_description(load_description(name_or_path), **kwargs)
