@@ -163,7 +163,7 @@ def plot_jump(beh, log, out) -> Path:
     sole heights, the normal contact forces measured in the plant (solid) and predicted by the
     controller (dashed), and the contact activations of §IV; the flight measured in the plant
     (both soles under 1 N) is shaded."""
-    from .behaviours.jump import flight_intervals
+    from .behaviours.base import flight_intervals
 
     out = Path(out)
     t = log["t"]

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 import wbc
-from sims.behaviours.walk import MIN_ACTIVATION
+from sims.behaviours.common import MIN_ACTIVATION
 from sims.cli import main
 
 G = 9.81

@@ -101,7 +101,7 @@ def test_swing_foot_force_ramps_to_zero_before_lift_off(four_steps):
     measured force agrees (to 1 %: rigid model, soft PyBullet contact; measured 0.02 %), then
     goes to zero when the foot lifts; after touch-down the force grows over the ramp instead
     of jumping."""
-    from sims.behaviours.walk import MIN_ACTIVATION
+    from sims.behaviours.common import MIN_ACTIVATION
 
     beh, m, log = four_steps
     mg = beh.robot.mass * 9.81

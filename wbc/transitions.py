@@ -2,7 +2,9 @@
 
 A contact's ``activation`` a scales its normal-force bounds (and with them the friction, CoP and
 torsion bounds); :class:`ContactSchedule` ramps it out from the load the contact carries and in
-to a given load, several contacts at once (docs/controllers.md, "Contact transitions").
+to a given load, several contacts at once (docs/controllers.md, "Contact transitions"). With
+``mode="activation"`` it ramps the activation alone (1 → 0 out, 0 → 1 in, never below
+``min_activation``) against the contact's own f_max, the removal at the ramp's end.
 
 Use::
 
@@ -64,14 +66,31 @@ class ContactSchedule:
     ----------
     profile : ``"smoothstep"`` (default), ``"cosine"`` or ``"linear"`` (kinks at both ends).
     min_force : N; a ramp-in starts with its upper bound here, a ramp-out removes the contact
-        once its upper bound is below it.
+        once its upper bound is below it (``mode="load"``).
+    mode : ``"load"`` (default): f_max is held at the reference force during a ramp and the
+        activation runs between the load and zero; ``"activation"``: f_max is left alone and the
+        activation runs from 1 to 0 (out; the contact is removed at the ramp's end) or from 0 to
+        1 (in), kept at or above ``min_activation`` while the contact is in the controller.
+    min_activation : the floor of the activation in ``"activation"`` mode: at exactly 0 the
+        force bounds collapse to f = 0, a degenerate QP (the contact is removed instead).
+    time_tolerance : s; in ``"activation"`` mode a ramp ends at the first update with
+        t ≥ end − time_tolerance (half a control period: the step nearest the end, whatever the
+        round-off of the clock and of start + duration). An attribute: set it as the period is known.
     """
 
-    def __init__(self, profile: str = "smoothstep", min_force: float = 1.0):
+    def __init__(self, profile: str = "smoothstep", min_force: float = 1.0, *, mode: str = "load",
+                 min_activation: float = 0.0, time_tolerance: float = 0.0):
         if profile not in PROFILES:
             raise WbcError(f"unknown ramp profile {profile!r}; choose from {sorted(PROFILES)}")
         if not (math.isfinite(min_force) and min_force > 0):
             raise WbcError(f"min_force must be finite and > 0, got {min_force}")
+        if mode not in ("load", "activation"):
+            raise WbcError(f"unknown transition mode {mode!r}: 'load' or 'activation'")
+        if not (0.0 <= min_activation < 1.0):
+            raise WbcError(f"min_activation must be in [0, 1), got {min_activation}")
+        self.mode = mode
+        self.min_activation = float(min_activation)
+        self.time_tolerance = float(time_tolerance)
         self.profile_name = profile
         self._profile = PROFILES[profile]
         self.min_force = float(min_force)
@@ -135,6 +154,9 @@ class ContactSchedule:
             tr.saved_f_max = None
 
     def _begin(self, tr: Transition, controller, t: float, result) -> None:
+        if self.mode == "activation":
+            self._begin_activation(tr, controller, t)
+            return
         c = tr.contact
         original = c.f_max
         for other in self.transitions:  # a newer transition on the same contact supersedes
@@ -184,6 +206,72 @@ class ContactSchedule:
         self.events.append((t, c.name,
                             f"ramp-{tr.kind}: bound {tr.a_start * tr.f_max_ramp:.1f} N → {tr.a_end * tr.f_max_ramp:.1f} N"))
 
+    def _begin_activation(self, tr: Transition, controller, t: float) -> None:
+        """Start a ramp of ``mode="activation"``: f_max untouched, the activation from 1 (out)
+        or from ``min_activation`` (in, the contact added and ``then_remove`` tasks removed)."""
+        c = tr.contact
+        self._cancel_running(tr, t)
+        present = self._in_controller(controller, c)
+        if tr.kind == "out":
+            if not present:
+                tr.state = "done"
+                self.events.append((t, c.name, "ramp-out skipped: not in the controller"))
+                return
+            tr.a_start, tr.a_end = 1.0, 0.0
+        else:
+            tr.a_start, tr.a_end = 0.0, 1.0
+            if not present:
+                c.activation = max(self.min_activation, tr.a_start)
+                controller.add_contact(c)
+                self.events.append((t, c.name, "added"))
+            self._remove_tasks(tr, controller, t)
+        tr.state = "running"
+        self.events.append((t, c.name, f"ramp-{tr.kind}: activation {tr.a_start:g} → {tr.a_end:g}"))
+
+    def _cancel_running(self, tr: Transition, t: float) -> None:
+        for other in self.transitions:  # a newer transition on the same contact supersedes
+            if other is not tr and other.contact is tr.contact and other.state == "running":
+                other.state = "cancelled"
+                self.events.append((t, tr.contact.name, f"ramp-{other.kind} cancelled"))
+
+    def _remove_tasks(self, tr: Transition, controller, t: float) -> None:
+        for task in tr.tasks:
+            name = getattr(task, "name", task)
+            if any(x is task or x.name == name for x in controller.tasks):
+                controller.remove_task(task)
+                self.events.append((t, tr.contact.name, f"task {name!r} removed"))
+
+    def _add_tasks(self, tr: Transition, controller, t: float) -> None:
+        for task in tr.tasks:
+            if not any(x is task or x.name == task.name for x in controller.tasks):
+                controller.add_task(task)
+                self.events.append((t, tr.contact.name, f"task {task.name!r} added"))
+
+    def _step_activation(self, tr: Transition, controller, t: float) -> None:
+        """One update of a running ramp of ``mode="activation"``."""
+        c = tr.contact
+        if t < tr.end - self.time_tolerance:
+            c.activation = max(self.min_activation, tr.activation(t, self._profile))
+            return
+        tr.state = "done"
+        if tr.kind == "out":
+            if self._in_controller(controller, c):
+                controller.remove_contact(c)
+            c.activation = 0.0
+            tr.removed_at = t
+            self.events.append((t, c.name, "removed"))
+            self._add_tasks(tr, controller, t)
+        else:
+            c.activation = 1.0
+            self.events.append((t, c.name, "ramp-in done"))
+
+    def running(self, contact) -> Transition | None:
+        """The transition of ``contact`` under way (or due and not started), if any."""
+        for tr in self.transitions:
+            if tr.contact is contact and tr.state in ("pending", "running"):
+                return tr
+        return None
+
     def update(self, controller, t: float, result=None) -> list[tuple[float, str, str]]:
         """Apply the transitions at time ``t`` (call before ``controller.compute``): start the
         due ones, set the activations, remove the contacts whose ramp-out ended. ``result``:
@@ -194,6 +282,9 @@ class ContactSchedule:
             if tr.state == "pending" and t >= tr.start:
                 self._begin(tr, controller, t, result)
             if tr.state != "running":
+                continue
+            if self.mode == "activation":
+                self._step_activation(tr, controller, t)
                 continue
             c = tr.contact
             a = tr.activation(t, self._profile)

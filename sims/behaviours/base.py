@@ -8,6 +8,8 @@ from wbc.bench import CONTROL_STEP_BOUND_US
 
 #: A contact counts as loaded in the plant when its measured normal force exceeds this (N).
 LOADED_N = 5.0
+#: A sole counts as airborne in the plant when its measured normal force is below this (N).
+AIRBORNE_N = 1.0
 #: Contact metrics ignore the first instants, while the plant's contacts settle (s).
 SETTLE_S = 0.05
 _COS_45 = float(np.cos(np.radians(45)))
@@ -120,6 +122,14 @@ def contact_segments(active: np.ndarray) -> list[tuple[int, int]]:
     if start is not None:
         segs.append((start, len(active)))
     return segs
+
+
+def flight_intervals(log, threshold: float = AIRBORNE_N) -> list[tuple[int, int]]:
+    """[start, end) index ranges where both soles carry less than ``threshold`` newtons in the
+    plant (measured contact forces)."""
+    n_l = -log["left_foot/f_meas"][:, 2]
+    n_r = -log["right_foot/f_meas"][:, 2]
+    return contact_segments((n_l < threshold) & (n_r < threshold))
 
 
 def base_metrics(beh, log, *, fell, fell_at, wall_time) -> dict:

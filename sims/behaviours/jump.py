@@ -17,11 +17,21 @@ import wbc
 from contacts import foot_contact
 from tasks import ComTask, FootMomentTask, FrameOrientationTask, FramePoseTask, MotionTask, PostureTask
 
-from .base import LOADED_N, Behaviour, contact_segments
-from .stand import ENERGY_WEIGHT, PELVIS_FRAME, TORSO_FRAME, arm_joints, leg_torso_joints
-from .walk import MIN_ACTIVATION, smoothstep
-
-GRAVITY = 9.81
+from .base import AIRBORNE_N, LOADED_N, Behaviour, contact_segments, flight_intervals
+from .common import (
+    ENERGY_WEIGHT,
+    GRAVITY,
+    SIDES,
+    arm_joints,
+    contact_schedule,
+    leg_torso_joints,
+    measured_normal,
+    pelvis_frame,
+    robot_params,
+    set_pd_gains,
+    smoothstep,
+    torso_frame,
+)
 
 #: Gains and weights of the jumping controller (QP soft tasks).
 JUMP_GAINS = {
@@ -35,17 +45,11 @@ JUMP_GAINS = {
     "angular_momentum": {"kd": 20.0, "weight": 1000.0},
 }
 
-#: Per-robot defaults of the jump's shape [m, s].
-JUMP_DEFAULTS = {
-    "talos": {"squat": 0.08, "takeoff_extension": 0.03, "push_s": 0.30, "land_extension": 0.02},
-    "g1": {"squat": 0.06, "takeoff_extension": 0.015, "push_s": 0.30, "land_extension": 0.015},  # less tuned
-}
+#: The jump's shape a robot's description gives in ``[jump]`` [m, s].
+JUMP_KEYS = ("squat", "takeoff_extension", "push_s", "land_extension")
 
 #: The leg/torso posture's weight is scaled by this in flight.
 FLIGHT_POSTURE_SCALE = 1e-2
-
-#: A sole counts as airborne in the plant when its measured normal force is below this (N).
-AIRBORNE_N = 1.0
 
 PHASES = ("stand", "squat", "push", "flight", "landing", "recover")
 
@@ -157,7 +161,34 @@ class Jump(Behaviour):
         super().__init__(robot)
         if controller != "qp":
             raise wbc.WbcError("jumping needs the QP controller (no-contact phase, contact transitions, soft tasks)")
-        d = JUMP_DEFAULTS.get(robot.name, JUMP_DEFAULTS["talos"])
+        self._set_shape(robot_params(robot, "jump", required=JUMP_KEYS), height, squat, takeoff_extension, push_s,
+                        land_extension, land_depth)
+        self.settle_s, self.squat_s, self.hold_s = settle_s, squat_s, hold_s
+        self.ramp_out_s, self.ramp_in_s, self.touchdown_n = ramp_out_s, ramp_in_s, touchdown_n
+        self.land_kp, self.soft_s, self.gain_ramp_s = land_kp, soft_s, gain_ramp_s
+        self.land_hold_s = land_hold_s
+        self.recover_s, self.stand_s, self.landing_gain_ratio = recover_s, stand_s, landing_gain_ratio
+        self.landing_speed = landing_speed
+        self.flight_orientation_scale = float(flight_orientation_scale)
+        self.liftoff_s = float(liftoff_s)
+        self.energy_weight = float(energy_weight)
+        self.flight_energy_scale = float(flight_energy_scale)
+        self.mu = mu
+        q0 = robot.q_reference("half_sitting")
+        robot.update(q0, np.zeros(robot.nv))
+        self.z_stand = float(robot.com[2])
+        self._com0 = robot.com.copy()
+        self._com_ref = robot.com.copy()
+        feet = {s: robot.frame_placement(robot.feet[s]).copy() for s in SIDES}
+        self._feet0 = feet
+        self._com0[:2] = 0.5 * (feet["left"].translation[:2] + feet["right"].translation[:2])
+        self.h_stand = {s: self.z_stand - feet[s].translation[2] for s in feet}
+        self._plan_leap()
+        self._build_controller(q0, feet, mu, f_max_mg, solver, angular_momentum)
+        self._reset_state(feet)
+
+    def _set_shape(self, d, height, squat, takeoff_extension, push_s, land_extension, land_depth) -> None:
+        """The jump's shape [m, s]: the arguments given, else the robot description's ``[jump]``."""
         self.squat = d["squat"] if squat is None else float(squat)
         self.height = float(height)
         if takeoff_extension is None:  # leave at least 40 % of the apex to the ballistic rise
@@ -170,67 +201,52 @@ class Jump(Behaviour):
                                "the CoM apex is the take-off height plus the ballistic rise")
         if not (self.squat > 0 and self.push_s > 0):
             raise wbc.WbcError("squat depth and push time must be > 0")
-        self.settle_s, self.squat_s, self.hold_s = settle_s, squat_s, hold_s
-        self.ramp_out_s, self.ramp_in_s, self.touchdown_n = ramp_out_s, ramp_in_s, touchdown_n
-        self.land_kp, self.soft_s, self.gain_ramp_s = land_kp, soft_s, gain_ramp_s
         self.land_depth = self.squat if land_depth is None else float(land_depth)
-        self.land_hold_s = land_hold_s
-        self.recover_s, self.stand_s, self.landing_gain_ratio = recover_s, stand_s, landing_gain_ratio
-        self.landing_speed = landing_speed
-        self.flight_orientation_scale = float(flight_orientation_scale)
-        self.liftoff_s = float(liftoff_s)
-        self.energy_weight = float(energy_weight)
-        self.flight_energy_scale = float(flight_energy_scale)
-        self.mu = mu
 
-        q0 = robot.q_reference("half_sitting")
-        robot.update(q0, np.zeros(robot.nv))
-        self.z_stand = float(robot.com[2])
-        self._com0 = robot.com.copy()
-        self._com_ref = robot.com.copy()
-        feet = {s: robot.frame_placement(robot.feet[s]).copy() for s in ("left", "right")}
-        self._feet0 = feet
-        self._com0[:2] = 0.5 * (feet["left"].translation[:2] + feet["right"].translation[:2])
-        self.h_stand = {s: self.z_stand - feet[s].translation[2] for s in feet}
-
-        # the leap: take-off velocity for the ballistic apex, and the schedule
+    def _plan_leap(self) -> None:
+        """The take-off velocity for the ballistic apex and the clock of the phases."""
         self.v0 = math.sqrt(2 * GRAVITY * (self.height - self.takeoff_extension))
-        self.t_squat = settle_s
-        self.t_push = settle_s + squat_s + hold_s
+        self.t_squat = self.settle_s
+        self.t_push = self.settle_s + self.squat_s + self.hold_s
         self.t_takeoff = self.t_push + self.push_s
-        self._squat_c = quintic(squat_s, 0.0, 0.0, 0.0, -self.squat, 0.0, 0.0)
+        self._squat_c = quintic(self.squat_s, 0.0, 0.0, 0.0, -self.squat, 0.0, 0.0)
         self._push_c = quintic(self.push_s, -self.squat, 0.0, 0.0, self.takeoff_extension, self.v0, -GRAVITY)
         # predicted flight: from take-off to the CoM back at z_s (the soles touch down with the
         # legs in their standing shape)
         self.flight_pred = (self.v0 + math.sqrt(self.v0**2 + 2 * GRAVITY * self.takeoff_extension)) / GRAVITY
-        self.duration = self.t_takeoff + self.flight_pred + 0.3 + land_hold_s + recover_s + stand_s
+        self.duration = self.t_takeoff + self.flight_pred + 0.3 + self.land_hold_s + self.recover_s + self.stand_s
 
-        # contacts and tasks
+    def _build_controller(self, q0, feet, mu, f_max_mg, solver, angular_momentum) -> None:
+        """The soles' contacts, the tasks, the QP, and the soles' ramp-out before take-off."""
+        robot, g = self.robot, JUMP_GAINS
         f_min = 0.02 * robot.mass * GRAVITY
         f_max = f_max_mg * robot.mass * GRAVITY
-        self.contacts = {s: foot_contact(robot, s, mu=mu, f_min=f_min, f_max=f_max) for s in ("left", "right")}
-        g = JUMP_GAINS
+        self.contacts = {s: foot_contact(robot, s, mu=mu, f_min=f_min, f_max=f_max) for s in SIDES}
         self.com = ComTask(self._com0, kp=g["com"]["kp"], weight=g["com"]["weight"])
         self.feet = {s: FramePoseTask(robot.feet[s], feet[s], name=f"{s}_foot_pose", kp=g["feet"]["kp"],
-                                      weight=g["feet"]["weight"]) for s in ("left", "right")}
-        orient = []
-        for key, frames in (("pelvis", PELVIS_FRAME), ("torso", TORSO_FRAME)):
-            frame = frames[robot.name]
-            orient.append(FrameOrientationTask(frame, robot.frame_placement(frame).rotation.copy(), name=key,
-                                               kp=g[key]["kp"], weight=g[key]["weight"]))
-        self.orientation_tasks = orient
+                                      weight=g["feet"]["weight"]) for s in SIDES}
+        self.orientation_tasks = [
+            FrameOrientationTask(frame, robot.frame_placement(frame).rotation.copy(), name=key,
+                                 kp=g[key]["kp"], weight=g[key]["weight"])
+            for key, frame in (("pelvis", pelvis_frame(robot)), ("torso", torso_frame(robot)))]
         self.posture = PostureTask(robot, q0, joints=leg_torso_joints(robot), kp=g["posture"]["kp"],
                                    weight=g["posture"]["weight"])
         self.arms = PostureTask(robot, q0, joints=arm_joints(robot), name="arms", kp=g["arms"]["kp"], weight=g["arms"]["weight"])
         self.moments = FootMomentTask(self.contacts["left"], self.contacts["right"], weight=g["foot_moments"]["weight"])
         # the moment task drops by itself while a sole is out of the controller (Controller._active_tasks)
         self.momentum = AngularMomentumTask(robot, kd=g["angular_momentum"]["kd"], weight=g["angular_momentum"]["weight"])
-        tasks = [self.com, *orient, self.posture, self.arms, self.moments]
+        tasks = [self.com, *self.orientation_tasks, self.posture, self.arms, self.moments]
         if angular_momentum:
             tasks.append(self.momentum)
         self.controller = wbc.QPController(robot, [self.contacts["left"], self.contacts["right"]], tasks, solver=solver,
-                                           energy_weight=energy_weight)
+                                           energy_weight=self.energy_weight)
+        # §IV: both soles' bounds ramp to zero over the last ramp_out_s of the push; at the
+        # take-off the contacts go and the feet's pose tasks come
+        self.schedule = contact_schedule()
+        self._transition = {s: self.schedule.ramp_out(self.contacts[s], self.t_takeoff - self.ramp_out_s, self.ramp_out_s,
+                                                      then_add=(self.feet[s],)) for s in SIDES}
 
+    def _reset_state(self, feet) -> None:
         self.phase = "stand"
         self.foot_state = {"left": "stance", "right": "stance"}  # stance / ramp_out / air / ramp_in
         self._airborne_seen = {"left": False, "right": False}
@@ -248,10 +264,6 @@ class Jump(Behaviour):
         self._meas_n = {"left": 0.0, "right": 0.0}
 
     # ------------------------------------------------------------------ helpers
-    def _measured_normal(self, plant, side) -> float:
-        frame = self.robot.feet[side]
-        return float(plant.contact_wrench(frame, self.robot.frame_placement(frame))[2])
-
     def _set_landing_gains(self, s: float) -> None:
         """Gains of the CoM and trunk-orientation tasks from the landing's (s = 0: CoM kp =
         ``land_kp``, the orientations scaled by the same ratio) to the standing ones (s = 1);
@@ -261,8 +273,7 @@ class Jump(Behaviour):
         ratio = r0 + s * (1.0 - r0)
         for task, key in ((self.com, "com"), *((t, t.name) for t in self.orientation_tasks)):
             kp = JUMP_GAINS[key]["kp"] * ratio
-            task.kp[:] = kp
-            task.kd[:] = 2.0 * math.sqrt(kp)
+            set_pd_gains(task, kp)
 
     def planned_com_height(self, t: float) -> tuple[float, float, float]:
         """(z, ż, z̈) of the designed CoM height up to take-off (standing, squat, push)."""
@@ -279,9 +290,10 @@ class Jump(Behaviour):
     def update(self, t, q, v, plant) -> None:
         robot = self.robot
         robot.update(q, v)
-        for s in ("left", "right"):
-            self._meas_n[s] = self._measured_normal(plant, s)
+        for s in SIDES:
+            self._meas_n[s] = measured_normal(plant, robot, robot.feet[s])
             self._plant_touch[s] = float(plant.links_in_contact(robot.feet[s]))
+        self._run_schedule(t)
         if self.phase in ("stand", "squat", "push"):
             self._before_takeoff(t)
         if self.phase == "flight" or any(st == "air" for st in self.foot_state.values()):
@@ -301,23 +313,30 @@ class Jump(Behaviour):
         ref[2] = z
         self._com_ref = ref
         self.com.set_target(ref, np.array([0.0, 0.0, vz]), np.array([0.0, 0.0, az]))
-        if self.phase == "push":
-            left = self.t_takeoff - t
-            if left < self.ramp_out_s:
-                for s in ("left", "right"):
-                    self.contacts[s].activation = max(MIN_ACTIVATION, smoothstep(left / self.ramp_out_s))
-                    self.foot_state[s] = "ramp_out"
-            if t + 0.5 * self.controller_dt >= self.t_takeoff:
-                self._take_off(t)
+        if self.phase == "push" and all(self.foot_state[s] == "air" for s in SIDES):
+            self._take_off(t)
+
+    def _run_schedule(self, t) -> None:
+        """The contact transitions at ``t`` (ramps end on the control step nearest their end)
+        and each sole's state from them: ramping out, in the air, ramping in, in stance."""
+        self.schedule.time_tolerance = 0.5 * self.controller_dt
+        self.schedule.update(self.controller, t)
+        for s in SIDES:
+            tr = self._transition[s]
+            if tr is None or tr.state == "pending":
+                continue
+            if tr.state == "running":
+                self.foot_state[s] = "ramp_out" if tr.kind == "out" else "ramp_in"
+                continue
+            self._transition[s] = None
+            self.foot_state[s] = "air" if tr.kind == "out" else "stance"
 
     def _take_off(self, t) -> None:
+        """Both soles are off (the schedule removed their contacts and added the feet's pose
+        tasks): the CoM task goes, the trunk's weights and η change for the flight."""
         robot, ctrl = self.robot, self.controller
-        for s in ("left", "right"):
-            ctrl.remove_contact(self.contacts[s])
-            self.contacts[s].activation = 0.0
-            self.foot_state[s] = "air"
+        for s in SIDES:
             self._airborne_seen[s] = False
-            ctrl.add_task(self.feet[s])
         ctrl.remove_task(self.com)
         # the trunk's world orientation is controllable in flight only through counter-motions
         # of the limbs (the angular momentum is conserved): with a large take-off momentum,
@@ -395,8 +414,7 @@ class Jump(Behaviour):
             # compliant approach (§IV): the feet's gains drop over the approach
             ratio = 1.0 - (1.0 - self.landing_gain_ratio) * smoothstep(1.0 - tau / (2.0 * T_a))
             kp = JUMP_GAINS["feet"]["kp"] * ratio
-            task.kp[:] = kp
-            task.kd[:] = 2.0 * math.sqrt(kp)
+            set_pd_gains(task, kp)
             task.set_target(pin.SE3(M0.rotation, pos), np.array([0.0, 0.0, vz, 0.0, 0.0, 0.0]),
                             np.array([0.0, 0.0, az, 0.0, 0.0, 0.0]))
             self._foot_ref_z[side] = pos[2]
@@ -411,10 +429,9 @@ class Jump(Behaviour):
 
     def _touch_down(self, t, side, late=False) -> None:
         robot, ctrl = self.robot, self.controller
-        ctrl.remove_task(self.feet[side])
-        c = self.contacts[side]
-        c.activation = MIN_ACTIVATION
-        ctrl.add_contact(c)
+        # the schedule adds the contact now, at the floor activation, and removes the foot's task
+        self._transition[side] = self.schedule.ramp_in(self.contacts[side], t, self.ramp_in_s, then_remove=(self.feet[side],))
+        self.schedule.update(ctrl, t)
         self.foot_state[side] = "ramp_in"
         self._touchdown_t[side] = t
         M = robot.frame_placement(robot.feet[side])
@@ -462,12 +479,6 @@ class Jump(Behaviour):
         self.com.set_target(ref, np.array([0.0, 0.0, vz]), np.array([0.0, 0.0, az]))
 
     def _after_landing(self, t) -> None:
-        for s in ("left", "right"):
-            if self.foot_state[s] == "ramp_in":
-                c = self.contacts[s]
-                c.activation = max(MIN_ACTIVATION, smoothstep((t - self._touchdown_t[s]) / self.ramp_in_s))
-                if c.activation >= 1.0:
-                    self.foot_state[s] = "stance"
         since = t - self.first_touchdown
         self._set_landing_gains(smoothstep((since - self.soft_s) / self.gain_ramp_s))
         self._com_land_ref(t)
@@ -492,14 +503,6 @@ class Jump(Behaviour):
         from ..plots import plot_jump
 
         plot_jump(self, log, out)
-
-
-def flight_intervals(log, threshold: float = AIRBORNE_N) -> list[tuple[int, int]]:
-    """[start, end) index ranges where both soles carry less than ``threshold`` newtons in the
-    plant (measured contact forces)."""
-    n_l = -log["left_foot/f_meas"][:, 2]
-    n_r = -log["right_foot/f_meas"][:, 2]
-    return contact_segments((n_l < threshold) & (n_r < threshold))
 
 
 def jump_metrics(beh, log, *, fell: bool) -> dict:

@@ -21,6 +21,7 @@ from contacts import foot_contact
 from tasks import ComTask, FootMomentTask, FrameOrientationTask, PostureTask
 
 from .base import Behaviour
+from .common import ENERGY_WEIGHT, arm_joints, leg_torso_joints, pelvis_frame, torso_frame
 
 #: Gains and weights of the standing controller (QP soft tasks).
 STAND_GAINS = {
@@ -31,26 +32,6 @@ STAND_GAINS = {
     "arms": {"kp": 10.0, "weight": 0.1},
     "foot_moments": {"weight": 1e-4},
 }
-
-#: η of the QP: the acceleration energy against the soft tasks. Too small and the free
-#: limbs are used as reaction wheels up to their torque limits; too large and the tasks lag.
-ENERGY_WEIGHT = 0.1
-
-PELVIS_FRAME = {"talos": "base_link", "g1": "pelvis"}
-TORSO_FRAME = {"talos": "torso_2_link", "g1": "torso_link"}
-
-
-def leg_torso_joints(robot) -> list[str]:
-    """Actuated joints that are not arm, hand or gripper joints."""
-    skip = ("arm", "shoulder", "elbow", "wrist", "gripper", "hand")
-    return [j for j in robot.actuated_joint_names if not any(s in j for s in skip)]
-
-
-def arm_joints(robot) -> list[str]:
-    """The actuated joints :func:`leg_torso_joints` leaves out: arms, hands and grippers."""
-    legs = set(leg_torso_joints(robot))
-    return [j for j in robot.actuated_joint_names if j not in legs]
-
 
 class Stand(Behaviour):
     """Stand on two feet from half-sitting; CoM balance absorbs pushes (§V-A)."""
@@ -83,9 +64,10 @@ class Stand(Behaviour):
         robot.update(q_ref, np.zeros(robot.nv))
         self._com_ref = robot.com.copy()
         self.com = ComTask(self._com_ref, kp=g["com"]["kp"], weight=g["com"]["weight"])
-        self.pelvis = FrameOrientationTask(PELVIS_FRAME[robot.name], robot.frame_placement(PELVIS_FRAME[robot.name]).rotation,
+        pelvis, torso = pelvis_frame(robot), torso_frame(robot)
+        self.pelvis = FrameOrientationTask(pelvis, robot.frame_placement(pelvis).rotation,
                                            name="pelvis", kp=g["pelvis"]["kp"], weight=g["pelvis"]["weight"])
-        self.torso = FrameOrientationTask(TORSO_FRAME[robot.name], robot.frame_placement(TORSO_FRAME[robot.name]).rotation,
+        self.torso = FrameOrientationTask(torso, robot.frame_placement(torso).rotation,
                                           name="torso", kp=g["torso"]["kp"], weight=g["torso"]["weight"])
         self.posture = PostureTask(robot, q_ref, joints=leg_torso_joints(robot), kp=g["posture"]["kp"],
                                    weight=g["posture"]["weight"])

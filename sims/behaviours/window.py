@@ -20,31 +20,16 @@ from tasks import ContactForceTask, FrameOrientationTask, FramePositionTask, Mot
 from wbc.robot import WORLD_ALIGNED
 
 from ..gait import min_jerk
-from .walk import MIN_ACTIVATION, Walk, smoothstep
+from .base import Behaviour
+from .common import SIDES, arm_joints, contact_schedule, robot_params, set_pd_gains, smoothstep
+from .stepping import Stepping, add_gait_arguments, gait_kwargs
 
-#: Per-robot geometry of the cleaning task (lengths in m).
-WINDOW_DEFAULTS = {
-    "talos": {
-        "tip_offset": 0.152,  # fingertips' end below gripper_<side>_base_link (collision meshes)
-        # the wiping sponge held between the open fingertips (which are 9.2 cm apart, their
-        # ends 0.152 m below the gripper frame): a ball of this radius centred on the gripper's
-        # axis at this depth, reaching 2.85 cm beyond the fingertips
-        "sponge_radius": 0.045,
-        "sponge_centre": 0.135,
-        "window_distance": 0.68,  # glass plane from the feet midpoint, sideways
-        "hand_ahead": 0.0,  # wiping centre ahead of the feet midpoint
-        "hand_height": 1.10,  # wiping centre above the ground
-        "torso_joint": "torso_1_joint",  # chest yaw, turned toward the window (IK variable)
-        "max_torso_yaw": 0.6,  # rad
-        # IK seed (right side): torso yaw, arm_right_1..7 (chest turned 35° to the window,
-        # elbow bent ~95°, forearm forward-outward, wrist bent toward the glass)
-        "seed": (-0.61, -0.18, -0.34, 0.27, -1.69, -0.73, -1.04, -0.35),
-        # mirror signs of the seed for the left side (yaw/roll joints flip, pitch joints keep)
-        "mirror": (-1, -1, -1, -1, 1, -1, -1, 1),
-    },
-}
+#: The cleaning task's geometry a robot's description gives in ``[window]`` (lengths in m;
+#: the IK seed of the right arm with the torso yaw first, and its mirror signs for the left).
+WINDOW_KEYS = ("tip_offset", "sponge_radius", "sponge_centre", "window_distance", "hand_ahead", "hand_height",
+               "torso_joint", "max_torso_yaw", "seed", "mirror")
 
-#: Gains and weights of the cleaning hand (QP soft tasks; Walk's own tasks are unchanged).
+#: Gains and weights of the cleaning hand (QP soft tasks; the walk's own tasks are unchanged).
 WINDOW_GAINS = {
     "reach": {"kp": 100.0, "weight": 1.0},  # arm joint trajectory to the pre-contact posture
     "approach": {"kp": 30.0, "weight": 10.0},  # §IV compliant approach: very low position gain
@@ -331,7 +316,7 @@ def _square(R, n):
 
 
 # ============================================================================ behaviour
-class Window(Walk):
+class Window(Behaviour):
     """Clean a window with one hand while standing, then while walking along it (§V-E)."""
 
     name = "window"
@@ -341,7 +326,7 @@ class Window(Walk):
 
     @classmethod
     def add_arguments(cls, parser) -> None:
-        super().add_arguments(parser)
+        add_gait_arguments(parser)
         parser.set_defaults(steps=6, step_length=0.15)
         parser.add_argument("--force", type=float, default=20.0, help="normal force the hand applies on the glass [N]")
         parser.add_argument("--side", default="right", choices=["right", "left"], help="hand (and side of the window)")
@@ -356,11 +341,11 @@ class Window(Walk):
     def from_args(cls, robot, args):
         if args.turn:
             raise wbc.WbcError("window: the walk follows the straight window, --turn is not supported")
-        return cls(robot, steps=args.steps, step_length=args.step_length, step_width=args.step_width,
-                   t_single=args.t_single, t_double=args.t_double, step_height=args.step_height, gait=args.gait,
-                   controller=args.controller, solver=args.solver, mu=args.mu, force=args.force, side=args.side,
-                   radius=args.radius, period=args.period, stand_wipe=args.stand_wipe, end_wipe=args.end_wipe,
-                   window_distance=args.window_distance, window_friction=args.window_friction)
+        gait = gait_kwargs(args)
+        del gait["turn_deg"]
+        return cls(robot, **gait, force=args.force, side=args.side, radius=args.radius, period=args.period,
+                   stand_wipe=args.stand_wipe, end_wipe=args.end_wipe, window_distance=args.window_distance,
+                   window_friction=args.window_friction)
 
     def __init__(self, robot, *, steps: int = 6, step_length: float | None = 0.15, force: float = 20.0, side: str = "right",
                  radius: float = 0.07, period: float = 3.0, stand_wipe: float = 4.0, end_wipe: float = 1.0,
@@ -370,14 +355,14 @@ class Window(Walk):
                  t_reach: float = 1.5, t_press: float = 0.6, contact_ramp_s: float = 0.3, wipe_ramp_s: float = 1.0,
                  contact_damping: float = 0.0, lean: bool = True, shear_control: bool = True, sponge: bool = True,
                  joint_limits: bool = True, friction_model: bool = True, slip_from_reference: bool = True,
-                 **walk_kwargs):
-        if robot.name not in WINDOW_DEFAULTS:
-            raise wbc.WbcError(f"window: no cleaning-hand geometry for robot {robot.name!r}; known: {sorted(WINDOW_DEFAULTS)}")
+                 **gait):
+        """``gait``: further keywords of :class:`~sims.behaviours.stepping.Stepping` (the walk)."""
+        super().__init__(robot)
+        d = robot_params(robot, "window", required=WINDOW_KEYS)
         if side not in ("left", "right"):
             raise wbc.WbcError(f"side must be 'left' or 'right', got {side!r}")
         if not (force > 0 and math.isfinite(force)):
             raise wbc.WbcError(f"force must be > 0, got {force}")
-        d = WINDOW_DEFAULTS[robot.name]
         self.side = side
         self.force = float(force)
         self.radius, self.period = float(radius), float(period)
@@ -389,7 +374,24 @@ class Window(Walk):
         self.contact_ramp_s, self.wipe_ramp_s = float(contact_ramp_s), float(wipe_ramp_s)
         self.lean = bool(lean)
         self.shear_control = bool(shear_control)
-        # ---- the sponge and the contact frame at its end (before any controller or plant is built)
+        self._add_sponge(d, sponge)
+        self.gait = Stepping(robot, steps=steps, step_length=step_length, name=self.name, **gait)
+        self.controller = self.gait.controller
+        self._com_ref = self.gait.com_ref.copy()
+        self._com_start = self.gait.pattern.com(0.0)  # the walk's CoM at its own t = 0 (the circles' origin)
+        q0 = robot.q_reference("half_sitting")
+        robot.update(q0, np.zeros(robot.nv))
+        self._place_window(d, window_distance, hand_ahead, hand_height)
+        self._design_arm(d, q0)
+        self._q0 = q0.copy()
+        self._arm_start = q0.copy()
+        self._build_hand(q0, joint_limits, friction_model, slip_from_reference, contact_damping)
+        self._plan_clock(steps)
+        self._reset_state()
+
+    def _add_sponge(self, d, sponge: bool) -> None:
+        """The sponge and the contact frame at its end (before any controller or plant is built)."""
+        robot, side = self.robot, self.side
         self.hand_frame = f"{side}_wipe"
         gripper = robot.hands[side]
         self.sponge = bool(sponge)
@@ -409,14 +411,13 @@ class Window(Walk):
             self.standoff = 0.0
         if not robot.model.existFrame(self.hand_frame):
             robot.add_frame(self.hand_frame, gripper, (0.0, 0.0, -tip))
-        super().__init__(robot, steps=steps, step_length=step_length, **walk_kwargs)
-        self._com_start = self.pattern.com(0.0)  # the walk's CoM at its own t = 0 (the circles' origin)
-        # ---- window geometry
-        q0 = robot.q_reference("half_sitting")
-        robot.update(q0, np.zeros(robot.nv))
-        feet = [robot.frame_placement(robot.feet[s]).translation for s in ("left", "right")]
+
+    def _place_window(self, d, window_distance, hand_ahead, hand_height) -> None:
+        """The glass plane beside the feet and the wiping circle's centre and first point."""
+        robot = self.robot
+        feet = [robot.frame_placement(robot.feet[s]).translation for s in SIDES]
         mid = 0.5 * (feet[0] + feet[1])
-        sgn = -1.0 if side == "right" else 1.0  # the window's side in y
+        sgn = -1.0 if self.side == "right" else 1.0  # the window's side in y
         self.normal = np.array([0.0, -sgn, 0.0])  # out of the glass, into the robot
         self.tangents = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
         dist = d["window_distance"] if window_distance is None else float(window_distance)
@@ -426,8 +427,11 @@ class Window(Walk):
         height = d["hand_height"] if hand_height is None else float(hand_height)
         self.centre0 = np.array([mid[0] + ahead, self.window_y, self.ground_z + height])  # wiping centre on the glass
         self.start_point = self.centre0 + self.radius * self.tangents[0]  # the circle's first point
-        # ---- design-time IK: pre-contact and wiping-centre postures of the arm and chest yaw
-        self.arm_joints = [j for j in robot.actuated_joint_names
+
+    def _design_arm(self, d, q0) -> None:
+        """Design-time IK: the pre-contact and wiping-centre postures of the arm and chest yaw."""
+        robot, side = self.robot, self.side
+        self.arm_joints = [j for j in arm_joints(robot)
                            if side in j and any(k in j for k in ("arm", "shoulder", "elbow", "wrist"))]
         self.torso_joint = d["torso_joint"]
         ik_joints = [self.torso_joint] + self.arm_joints
@@ -449,19 +453,17 @@ class Window(Walk):
         data = model.createData()
         pin.framesForwardKinematics(model, data, self.q_pre)
         self.hand_R = _square(data.oMf[model.getFrameId(self.hand_frame)].rotation, self.normal)
-        self._R0_walk = dict(self._R0)  # Walk's orientation targets; the chest (and head) turn by torso_yaw
-        self._q0 = q0.copy()
-        self._arm_start = q0.copy()
-        # ---- tasks and contact of the cleaning hand
-        g = WINDOW_GAINS
-        ctrl = self.controller
+        self._R0_walk = dict(self.gait.R0)  # the walk's orientation targets; the chest (and head) turn by torso_yaw
+
+    def _build_hand(self, q0, joint_limits, friction_model, slip_from_reference, contact_damping) -> None:
+        """The cleaning hand's tasks and contact, and the walk's arm posture on the other arm."""
+        robot, side, g, ctrl, walk = self.robot, self.side, WINDOW_GAINS, self.controller, self.gait
         if hasattr(ctrl, "joint_limits"):  # the QP's q̈ bounds that stop the joints before their limits
             ctrl.joint_limits = bool(joint_limits)
-        ctrl.remove_task(self.arms)  # Walk's arm posture: keep it on the other arm (and grippers) only
-        others = [j for j in self.arms.joints if j not in self.arm_joints]
-        ga = {"kp": self.arms.kp[0], "weight": self.arms.weight}
-        self.arms = PostureTask(robot, q0, joints=others, name="arms", kp=ga["kp"], weight=ga["weight"])
-        ctrl.add_task(self.arms)
+        ctrl.remove_task(walk.arms)  # the walk's arm posture: keep it on the other arm (and grippers) only
+        others = [j for j in walk.arms.joints if j not in self.arm_joints]
+        walk.arms = PostureTask(robot, q0, joints=others, name="arms", kp=walk.arms.kp[0], weight=walk.arms.weight)
+        ctrl.add_task(walk.arms)
         self.arm = PostureTask(robot, q0, joints=self.arm_joints, name=f"{side}_arm", kp=g["reach"]["kp"],
                                weight=g["reach"]["weight"])
         ctrl.add_task(self.arm)
@@ -481,15 +483,20 @@ class Window(Walk):
                                           damping=contact_damping, friction=self.window_friction if friction_model else 0.0,
                                           offset=self.standoff, slip_eps=SLIP_EPS, name=f"{side}_hand").bind(robot)
         self.force_task = ContactForceTask(self.hand_contact, {"Fz": 0.0}, weight=g["force"]["weight"])
-        self.shear.weight = g["foot_shear"]["weight"]
-        if not shear_control:
-            self.double_support_tasks.remove(self.shear)
-            if self.shear in self.controller.tasks:
-                self.controller.remove_task(self.shear)
-        # ---- schedule
+        self.hand_schedule = contact_schedule()
+        walk.shear.weight = g["foot_shear"]["weight"]
+        if not self.shear_control:
+            walk.double_support_tasks.remove(walk.shear)
+            if walk.shear in ctrl.tasks:
+                ctrl.remove_task(walk.shear)
+
+    def _plan_clock(self, steps: int) -> None:
+        """The timeline: settle, reach, approach (with its time budget), press, wipe, walk, end."""
         self.t_touch_budget = self.t_settle + self.t_reach + (self.gap + 0.01) / self.approach_speed + 0.3
         self.t_walk = self.t_touch_budget + self.t_press + self.stand_wipe
-        self.duration = self.t_walk + (self.pattern.duration if steps > 0 else 0.0) + self.end_wipe
+        self.duration = self.t_walk + (self.gait.pattern.duration if steps > 0 else 0.0) + self.end_wipe
+
+    def _reset_state(self) -> None:
         self.phase = "settle"
         self.t_touch = None
         self.touch_point = None
@@ -501,6 +508,11 @@ class Window(Walk):
         self._touching: tuple[str, ...] = ()
         self.touch_links: dict[str, int] = {}  # link set touching the glass -> control steps, after the touch
         self.events: list[dict] = []
+
+    @property
+    def pattern(self):
+        """The walk's :class:`~sims.gait.WalkingPattern` (on the walk's own clock)."""
+        return self.gait.pattern
 
     # ------------------------------------------------------------------ scene
     def setup_scene(self, plant) -> None:
@@ -578,7 +590,9 @@ class Window(Walk):
     # ------------------------------------------------------------------ per step
     def update(self, t, q, v, plant) -> None:
         robot, ctrl = self.robot, self.controller
-        super().update(self._walk_clock(t), q, v, plant)  # robot.update, feet, CoM, orientations
+        robot.update(q, v)
+        self.gait.controller_dt = self.controller_dt
+        self.gait.update(self._walk_clock(t), plant)  # feet, CoM, orientations
         f_meas = self._measured_hand_normal(plant)
         self._f_meas = f_meas
         self._touching = self._window_links(plant)
@@ -600,7 +614,7 @@ class Window(Walk):
                 self.phase = "approach"
                 self._approach_start = (t, robot.frame_placement(self.hand_frame).translation.copy())
                 g = WINDOW_GAINS["arm_posture"]
-                self._set_gains(self.arm, g["kp"])
+                set_pd_gains(self.arm, g["kp"])
                 self.arm.weight = g["weight"]
                 self.arm.set_target(self.q_centre)
                 self.arm.set_velocity_reference(np.zeros(self.arm.dim), np.zeros(self.arm.dim))
@@ -625,23 +639,19 @@ class Window(Walk):
             self._lean = -(self._f_ref * h / (robot.mass * 9.81)) * self.normal
             self._lean[2] = 0.0
         self._com_ref = c.pos + self._lean
-        self.com.set_target(self._com_ref, c.vel, c.acc)
+        self.gait.com.set_target(self._com_ref, c.vel, c.acc)
 
     def _turn_chest(self, s: float) -> None:
-        """Chest (and head) orientation targets of Walk turned by s · torso_yaw about z, and the
-        leg/torso posture's chest-yaw reference with them."""
+        """Chest (and head) orientation targets of the walk turned by s · torso_yaw about z, and
+        the leg/torso posture's chest-yaw reference with them."""
         Rz = pin.exp3(np.array([0.0, 0.0, s * self.torso_yaw]))
         for key in ("torso", "head"):
             if key in self._R0_walk:
-                self._R0[key] = Rz @ self._R0_walk[key]
+                self.gait.R0[key] = Rz @ self._R0_walk[key]
         q = self._q0.copy()
         jq = self.robot.model.joints[self.robot.model.getJointId(self.torso_joint)].idx_q
         q[jq] = s * self.torso_yaw
-        self.posture.set_target(q)
-
-    def _set_gains(self, task, kp):
-        task.kp[:] = kp
-        task.kd[:] = 2.0 * np.sqrt(kp)
+        self.gait.posture.set_target(q)
 
     def _event(self, t, name, **kw):
         self.events.append({"t": float(t), "event": name, **kw})
@@ -653,15 +663,15 @@ class Window(Walk):
         ctrl.remove_task(self.approach)
         self.wipe.set_target(self.touch_point, np.zeros(3), np.zeros(3))
         ctrl.add_task(self.wipe)
-        self.hand_contact.activation = MIN_ACTIVATION
-        ctrl.add_contact(self.hand_contact)
+        self.hand_schedule.ramp_in(self.hand_contact, t, self.contact_ramp_s)
+        self.hand_schedule.update(ctrl, t)  # the contact comes in now, at the floor activation
         ctrl.add_task(self.force_task)
         self.phase = "press"
         self._event(t, "touch", position=self.touch_point.tolist(), measured_n=self._f_meas)
 
     def _update_contact(self, t, f_meas):
         tc = t - self.t_touch
-        self.hand_contact.activation = max(MIN_ACTIVATION, smoothstep(tc / self.contact_ramp_s))
+        self.hand_schedule.update(self.controller, t)
         ramp = smoothstep(tc / self.t_press)
         self._f_ref = self.force * ramp
         if ramp >= 1.0 and self.phase == "press":
@@ -684,7 +694,7 @@ class Window(Walk):
 
     # ------------------------------------------------------------------ log
     def extra_log(self, t) -> dict:
-        out = super().extra_log(self._walk_clock(t))
+        out = self.gait.extra_log(self._walk_clock(t))
         out["ref/hand"] = self._path_ref
         out["ref/hand_force"] = self._f_ref
         out["meas/hand_normal"] = self._f_meas
@@ -699,13 +709,14 @@ class Window(Walk):
     # ------------------------------------------------------------------ metrics
     def metrics(self, log, **kw) -> dict:
         m = super().metrics(log, **kw)
+        m.update(self.gait.metrics(log))
         t = log["t"]
         hand = f"{self.side}_hand"
         feet = [n for n, _ in self.tracked_contacts() if n.endswith("foot")]
         m["max_friction_use"] = max(m["contacts"][n]["max_friction_use"] for n in feet)
         m["min_normal_force_n"] = min((m["contacts"][n]["min_normal_force_n"] for n in feet
                                        if m["contacts"][n]["min_normal_force_n"] is not None), default=None)
-        for td in m.get("touchdowns", []):  # Walk records them on its own clock
+        for td in m.get("touchdowns", []):  # the walk records them on its own clock
             td["t"] += self.t_walk
             if td.get("scheduled") is not None:
                 td["scheduled"] += self.t_walk
@@ -768,7 +779,8 @@ class Window(Walk):
 
     def plots(self, log, out) -> None:
         super().plots(log, out)
-        from ..plots import plot_window
+        from ..plots import plot_walk, plot_window
 
+        plot_walk(self.gait, log, out)
         plot_window(self, log, out)
 
