@@ -365,56 +365,25 @@ class Jump(Behaviour):
         return s["com"] + s["vcom"] * dt + 0.5 * g * dt * dt, s["vcom"] + g * dt
 
     def _flight(self, t) -> None:
-        """Feet to the expected landing pose: flat, above their take-off footprints, at
-        h(t) below the measured (ballistic) CoM, with h = h_stand + land_extension until the
-        last T_a before the predicted touch-down, then retracting to h_stand by
-        h = h_stand + e (1 − s²) so that the sole meets the ground at ``landing_speed``
-        instead of the CoM's speed (T_a = 2e / (|ż_td| − landing_speed))."""
+        """Feet to the expected landing pose (:meth:`_sole_height`), their gains lowered over the
+        approach (§IV), and the touch-downs the plant reports."""
         robot = self.robot
         com = robot.com
         vcom = robot.Jcom @ robot.v
         self._com_ref = self._ballistic(t)[0]
         since = t - self.takeoff_time
         late = since > 2.0 * self.flight_pred + 0.1
-        for side in ("left", "right"):
+        for side in SIDES:
             if self.foot_state[side] != "air":
                 continue
             task = self.feet[side]
             M0 = self._feet0[side]
-            z_ground = M0.translation[2]
-            h_stand, e = self.h_stand[side], self.land_extension
-            # ballistic time to the touch-down (CoM at z_ground + h_stand) and speed there
-            dz = com[2] - (z_ground + h_stand)
-            tau = (vcom[2] + math.sqrt(max(vcom[2] ** 2 + 2 * GRAVITY * dz, 0.0))) / GRAVITY if dz > 0 else 0.0
-            v_td = abs(vcom[2] - GRAVITY * tau)
-            T_a = min(max(2 * e / max(v_td - self.landing_speed, 0.1), 0.02), 0.1)
-            sa = min(max(1.0 - tau / T_a, 0.0), 1.0) if e > 0 else 1.0
-            h = h_stand + e * (1.0 - sa * sa)
-            hd = -2.0 * e * sa / T_a if e > 0 and sa > 0 else 0.0
-            hdd = -2.0 * e / T_a**2 if e > 0 and sa > 0 else 0.0
+            z, vz, az, tau, T_a = self._sole_height(side, com, vcom, since, late)
             pos = M0.translation.copy()
-            if tau > 0 and not late:
-                zr, vr, ar = com[2] - h, vcom[2] - hd, -GRAVITY - hdd
-                # lift-off: blend from the sole at rest on the ground into the body-relative
-                # reference over liftoff_s, instead of asking the resting sole for the CoM's
-                # speed at once (a torque burst that the trunk and arms would have to react)
-                x = min(since / self.liftoff_s, 1.0) if self.liftoff_s > 0 else 1.0
-                w, wd, wdd = 3 * x**2 - 2 * x**3, (6 * x - 6 * x**2) / self.liftoff_s, (6 - 12 * x) / self.liftoff_s**2
-                if x >= 1.0:
-                    wd = wdd = 0.0
-                dzr = zr - z_ground
-                pos[2] = z_ground + w * dzr
-                vz = wd * dzr + w * vr
-                az = wdd * dzr + 2 * wd * vr + w * ar
-                self._descend[side] = pos[2]
-            else:  # past the predicted touch-down: keep descending slowly until the plant reports it
-                self._descend[side] -= self.landing_speed * self.controller_dt
-                pos[2] = max(self._descend[side], z_ground - 0.03)
-                vz, az = -self.landing_speed, 0.0
+            pos[2] = z
             # compliant approach (§IV): the feet's gains drop over the approach
             ratio = 1.0 - (1.0 - self.landing_gain_ratio) * smoothstep(1.0 - tau / (2.0 * T_a))
-            kp = JUMP_GAINS["feet"]["kp"] * ratio
-            set_pd_gains(task, kp)
+            set_pd_gains(task, JUMP_GAINS["feet"]["kp"] * ratio)
             task.set_target(pin.SE3(M0.rotation, pos), np.array([0.0, 0.0, vz, 0.0, 0.0, 0.0]),
                             np.array([0.0, 0.0, az, 0.0, 0.0, 0.0]))
             self._foot_ref_z[side] = pos[2]
@@ -426,6 +395,40 @@ class Jump(Behaviour):
             elif since > 2.0 * self.flight_pred + 0.5:
                 # the clock ran out long ago: the sole must be on the ground; let it press
                 self._touch_down(t, side, late=True)
+
+    def _sole_height(self, side, com, vcom, since, late):
+        """(z, ż, z̈) of a sole in flight, with the ballistic time to touch-down τ and the
+        approach time T_a: flat above its take-off footprint, at h(t) below the measured
+        (ballistic) CoM, with h = h_stand + land_extension until the last T_a before the
+        predicted touch-down, then retracting to h_stand by h = h_stand + e (1 − s²) so that the
+        sole meets the ground at ``landing_speed`` instead of the CoM's speed
+        (T_a = 2e / (|ż_td| − landing_speed)); past the predicted touch-down it descends slowly."""
+        z_ground = self._feet0[side].translation[2]
+        h_stand, e = self.h_stand[side], self.land_extension
+        # ballistic time to the touch-down (CoM at z_ground + h_stand) and speed there
+        dz = com[2] - (z_ground + h_stand)
+        tau = (vcom[2] + math.sqrt(max(vcom[2] ** 2 + 2 * GRAVITY * dz, 0.0))) / GRAVITY if dz > 0 else 0.0
+        v_td = abs(vcom[2] - GRAVITY * tau)
+        T_a = min(max(2 * e / max(v_td - self.landing_speed, 0.1), 0.02), 0.1)
+        sa = min(max(1.0 - tau / T_a, 0.0), 1.0) if e > 0 else 1.0
+        h = h_stand + e * (1.0 - sa * sa)
+        hd = -2.0 * e * sa / T_a if e > 0 and sa > 0 else 0.0
+        hdd = -2.0 * e / T_a**2 if e > 0 and sa > 0 else 0.0
+        if not (tau > 0 and not late):  # past the predicted touch-down: descend until the plant reports it
+            self._descend[side] -= self.landing_speed * self.controller_dt
+            return max(self._descend[side], z_ground - 0.03), -self.landing_speed, 0.0, tau, T_a
+        zr, vr, ar = com[2] - h, vcom[2] - hd, -GRAVITY - hdd
+        # lift-off: blend from the sole at rest on the ground into the body-relative reference
+        # over liftoff_s, instead of asking the resting sole for the CoM's speed at once (a
+        # torque burst that the trunk and arms would have to react)
+        x = min(since / self.liftoff_s, 1.0) if self.liftoff_s > 0 else 1.0
+        w, wd, wdd = 3 * x**2 - 2 * x**3, (6 * x - 6 * x**2) / self.liftoff_s, (6 - 12 * x) / self.liftoff_s**2
+        if x >= 1.0:
+            wd = wdd = 0.0
+        dzr = zr - z_ground
+        z = z_ground + w * dzr
+        self._descend[side] = z
+        return z, wd * dzr + w * vr, wdd * dzr + 2 * wd * vr + w * ar, tau, T_a
 
     def _touch_down(self, t, side, late=False) -> None:
         robot, ctrl = self.robot, self.controller
@@ -517,23 +520,55 @@ def jump_metrics(beh, log, *, fell: bool) -> dict:
     when) and ``push_torque_ratio`` (the six most loaded joints during the push-off)."""
     t = log["t"]
     dt = float(t[1] - t[0]) if len(t) > 1 else 1e-3
+    i0 = int(np.searchsorted(t, min(beh.t_squat, t[-1])))
+    z_stand = float(np.mean(log["com"][max(0, i0 - 50): i0 + 1, 2]))
+    td = beh.touchdowns
+    first = min((x["t"] for x in td), default=None)
+    flight = _flight_metrics(log, dt, i0, z_stand)
+    landing = _landing_metrics(beh, log, dt, z_stand, fell)
+    tilt = _base_tilt_deg(log["q"])
+    return {
+        **flight,
+        "flight_time_predicted_s": float(beh.flight_pred),
+        "apex_height_planned_m": float(beh.height),
+        "takeoff_velocity_planned_mps": float(beh.v0),
+        "takeoff_velocity_mps": float(beh.takeoff_state["vcom"][2]) if beh.takeoff_state else None,
+        "takeoff_time_s": beh.takeoff_time,
+        **landing,
+        "touchdowns": td,
+        "max_base_tilt_deg": float(tilt.max()),
+        "base_tilt_at_touchdown_deg": float(tilt[int(np.searchsorted(t, first))]) if first is not None else None,
+        **_torque_metrics(beh, log),
+        "jump": {"height": beh.height, "squat": beh.squat, "takeoff_extension": beh.takeoff_extension,
+                 "push_s": beh.push_s, "land_extension": beh.land_extension, "land_kp": beh.land_kp,
+                 "ramp_in_s": beh.ramp_in_s},
+    }
+
+
+def _flight_metrics(log, dt, i0, z_stand) -> dict:
+    """The flight (both soles under 1 N; no contact point at all), the apex and the clearance."""
+    t = log["t"]
     segs = flight_intervals(log)
     longest = max(segs, key=lambda ab: ab[1] - ab[0], default=None)
-    flight = (longest[1] - longest[0]) * dt if longest else 0.0
     if "plant/left_touch" in log:
         free = (log["plant/left_touch"] < 0.5) & (log["plant/right_touch"] < 0.5)
-        segs_p = contact_segments(free)
-        flight_p = max(((b - a) * dt for a, b in segs_p), default=0.0)
+        flight_p = max(((b - a) * dt for a, b in contact_segments(free)), default=0.0)
     else:
         flight_p = None
-    com = log["com"]
-    i0 = int(np.searchsorted(t, min(beh.t_squat, t[-1])))
-    z_stand = float(np.mean(com[max(0, i0 - 50): i0 + 1, 2]))
-    apex = float(np.max(com[:, 2]) - z_stand)
     feet_z = np.minimum(log["left_foot/pos"][:, 2], log["right_foot/pos"][:, 2])
-    clearance = float(np.max(feet_z) - np.min(feet_z[: max(i0, 1)]))
+    return {
+        "flight_time_s": float((longest[1] - longest[0]) * dt if longest else 0.0),
+        "flight_start_s": float(t[longest[0]]) if longest else None,
+        "flight_time_no_contact_points_s": flight_p,
+        "apex_height_m": float(np.max(log["com"][:, 2]) - z_stand),
+        "foot_clearance_m": float(np.max(feet_z) - np.min(feet_z[: max(i0, 1)])),
+    }
+
+
+def _landing_metrics(beh, log, dt, z_stand, fell) -> dict:
+    """Landed or not, the slip after the last touch-down, the peak force and the rebounds."""
+    t, com, td = log["t"], log["com"], beh.touchdowns
     # after landing: from 20 ms after the last touch-down to the end
-    td = beh.touchdowns
     landed_at = max((x["t"] for x in td), default=None) if len(td) >= 2 else None
     slip = None
     landed = False
@@ -541,13 +576,13 @@ def jump_metrics(beh, log, *, fell: bool) -> dict:
         j = int(np.searchsorted(t, landed_at + 0.02))
         if j < len(t) - 1:
             slip = 0.0
-            for side in ("left", "right"):
+            for side in SIDES:
                 p = log[f"{side}_foot/pos"][j:, :2]
                 slip = max(slip, float(np.max(np.linalg.norm(p - p[0], axis=1))))
         vcom = np.gradient(com[:, 2], dt) if len(t) > 2 else np.zeros(len(t))
         end = slice(max(0, len(t) - 100), len(t))
-        loaded = all(np.all(-log[f"{s}_foot/f_meas"][end, 2] > LOADED_N) for s in ("left", "right"))
-        active = all(np.all(log[f"{s}_foot/activation"][end] >= 0.999) for s in ("left", "right"))
+        loaded = all(np.all(-log[f"{s}_foot/f_meas"][end, 2] > LOADED_N) for s in SIDES)
+        active = all(np.all(log[f"{s}_foot/activation"][end] >= 0.999) for s in SIDES)
         landed = bool(not fell and loaded and active and np.all(np.abs(vcom[end]) < 0.05)
                       and abs(com[-1, 2] - z_stand) < 0.02)
     # the landing: peak measured force and rebounds (a sole unloaded again after its touch-down)
@@ -563,46 +598,30 @@ def jump_metrics(beh, log, *, fell: bool) -> dict:
             segs_r = contact_segments(n < AIRBORNE_N)
             rebounds += len(segs_r)
             rebound_s = max(rebound_s, max(((b - a) * dt for a, b in segs_r), default=0.0))
-    # the base's tilt from the vertical (the trunk spins in flight if the take-off momentum is large)
-    qw = log["q"][:, 3:7]
+    return {"landed": landed, "landed_at_s": landed_at, "max_foot_slip_m": slip,
+            "landing_offset_m": max((x["offset_m"] for x in td), default=None),
+            "landing_peak_force_n": peak, "landing_rebounds": rebounds, "longest_rebound_s": rebound_s}
+
+
+def _base_tilt_deg(q) -> np.ndarray:
+    """The base's tilt from the vertical [deg] (the trunk spins in flight if the take-off
+    momentum is large)."""
+    qw = q[:, 3:7]
     qw = qw / np.linalg.norm(qw, axis=1, keepdims=True)
     zz = 1.0 - 2.0 * (qw[:, 0] ** 2 + qw[:, 1] ** 2)  # R[2, 2]
-    tilt = np.degrees(np.arccos(np.clip(zz, -1.0, 1.0)))
-    tau = log["tau"]
-    lim = beh.robot.torque_limits
-    ratio = np.abs(tau) / lim
+    return np.degrees(np.arccos(np.clip(zz, -1.0, 1.0)))
+
+
+def _torque_metrics(beh, log) -> dict:
+    """|τ|/τ_max: the largest (joint, time) and the six most loaded joints of the push-off."""
+    t = log["t"]
+    ratio = np.abs(log["tau"]) / beh.robot.torque_limits
     k, j = np.unravel_index(int(np.argmax(ratio)), ratio.shape)
-    # ratios during the push-off only
     push = (t >= beh.t_push) & (t < beh.t_takeoff)
     per_joint_push = {}
     if push.any():
         rp = ratio[push].max(axis=0)
         for idx in np.argsort(rp)[::-1][:6]:
             per_joint_push[beh.robot.actuated_joint_names[idx]] = float(rp[idx])
-    return {
-        "flight_time_s": float(flight),
-        "flight_start_s": float(t[longest[0]]) if longest else None,
-        "flight_time_no_contact_points_s": flight_p,
-        "flight_time_predicted_s": float(beh.flight_pred),
-        "apex_height_m": apex,
-        "apex_height_planned_m": float(beh.height),
-        "takeoff_velocity_planned_mps": float(beh.v0),
-        "takeoff_velocity_mps": float(beh.takeoff_state["vcom"][2]) if beh.takeoff_state else None,
-        "takeoff_time_s": beh.takeoff_time,
-        "foot_clearance_m": clearance,
-        "landed": landed,
-        "landed_at_s": landed_at,
-        "max_foot_slip_m": slip,
-        "landing_offset_m": max((x["offset_m"] for x in td), default=None),
-        "landing_peak_force_n": peak,
-        "landing_rebounds": rebounds,
-        "longest_rebound_s": rebound_s,
-        "touchdowns": td,
-        "max_base_tilt_deg": float(tilt.max()),
-        "base_tilt_at_touchdown_deg": float(tilt[int(np.searchsorted(t, first))]) if first is not None else None,
-        "max_torque_ratio": {"ratio": float(ratio[k, j]), "joint": beh.robot.actuated_joint_names[j], "t": float(t[k])},
-        "push_torque_ratio": per_joint_push,
-        "jump": {"height": beh.height, "squat": beh.squat, "takeoff_extension": beh.takeoff_extension,
-                 "push_s": beh.push_s, "land_extension": beh.land_extension, "land_kp": beh.land_kp,
-                 "ramp_in_s": beh.ramp_in_s},
-    }
+    return {"max_torque_ratio": {"ratio": float(ratio[k, j]), "joint": beh.robot.actuated_joint_names[j], "t": float(t[k])},
+            "push_torque_ratio": per_joint_push}

@@ -710,7 +710,6 @@ class Window(Behaviour):
     def metrics(self, log, **kw) -> dict:
         m = super().metrics(log, **kw)
         m.update(self.gait.metrics(log))
-        t = log["t"]
         hand = f"{self.side}_hand"
         feet = [n for n, _ in self.tracked_contacts() if n.endswith("foot")]
         m["max_friction_use"] = max(m["contacts"][n]["max_friction_use"] for n in feet)
@@ -734,6 +733,16 @@ class Window(Behaviour):
                   "lost_contact": True, "lost_contact_s": None})
         if self.t_touch is None:
             return m
+        m.update(self._force_metrics(log, hand, fm, fref, fpred))
+        m.update(self._path_metrics(log, hand))
+        m.update(self._touch_and_torque_metrics(log, fm))
+        return m
+
+    def _force_metrics(self, log, hand, fm, fref, fpred) -> dict:
+        """The hand's normal force against its reference once the force ramp is over, and the
+        contact losses."""
+        m = {}
+        t = log["t"]
         after = t >= self.t_touch + self.t_press  # the force ramp is over
         if after.any():
             err = fm[after] - fref[after]
@@ -759,6 +768,12 @@ class Window(Behaviour):
             loaded = fm[after] > LOADED
             use = ft[loaded] / (self.window_friction * fm[after][loaded])
             m["hand_friction_use"] = float(np.median(use)) if loaded.any() else None  # ≈ 1: sliding
+        return m
+
+    def _path_metrics(self, log, hand) -> dict:
+        """The wiping path's in-plane error (standing and walking)."""
+        m = {}
+        t = log["t"]
         wiping = t >= self.t_touch + self.t_press
         if wiping.any():
             e = (log[f"{hand}/pos"] - log["ref/hand"]) @ self.tangents.T
@@ -768,6 +783,12 @@ class Window(Behaviour):
             walking = wiping & (t >= self.t_walk)
             if walking.any():
                 m["path_error_rms_walking_m"] = float(np.sqrt(np.mean(np.linalg.norm(e[walking], axis=1) ** 2)))
+        return m
+
+    def _touch_and_torque_metrics(self, log, fm) -> dict:
+        """The force peak of the touch and the cleaning arm's largest torque ratio."""
+        m = {}
+        t = log["t"]
         before = (t >= self.t_touch) & (t < self.t_touch + 0.1)
         m["touch_peak_force_n"] = float(np.max(fm[before])) if before.any() else None
         tau = np.abs(log["tau"])
