@@ -106,6 +106,8 @@ def patch_urdf(urdf_path: str, package_dirs=(), out_path: str | None = None,
     tree = ET.parse(urdf_path)
     root = tree.getroot()
     notes: list[str] = []
+    children = {j.find("child").get("link") for j in root.findall("joint") if j.find("child") is not None}
+    root_name = next((link.get("name") for link in root.findall("link") if link.get("name") not in children), None)
     for link in root.findall("link"):
         lname = link.get("name")
         for tag in ("visual", "collision"):
@@ -125,11 +127,14 @@ def patch_urdf(urdf_path: str, package_dirs=(), out_path: str | None = None,
                     link.remove(elem)
                     notes.append(f"{lname}: removed {tag} ({bad})")
         if link.find("inertial") is None:
+            # PyBullet loads a base (the root link) of mass 0 as fixed to the world: the root
+            # gets 1 mg instead (Romeo's base_link has no <inertial>; within the mass check below)
+            m, i = ("1e-6", "1e-12") if lname == root_name else ("0", "0")
             inertial = ET.SubElement(link, "inertial")
             ET.SubElement(inertial, "origin", xyz="0 0 0", rpy="0 0 0")
-            ET.SubElement(inertial, "mass", value="0")
-            ET.SubElement(inertial, "inertia", ixx="0", ixy="0", ixz="0", iyy="0", iyz="0", izz="0")
-            notes.append(f"{lname}: added zero-mass inertial (PyBullet default is 1 kg)")
+            ET.SubElement(inertial, "mass", value=m)
+            ET.SubElement(inertial, "inertia", ixx=i, ixy="0", ixz="0", iyy=i, iyz="0", izz=i)
+            notes.append(f"{lname}: added {'a 1 mg' if m != '0' else 'zero-mass'} inertial (PyBullet default is 1 kg)")
     links = {link.get("name"): link for link in root.findall("link")}
     for spec in extra_collisions:
         lname = spec["link"]

@@ -290,3 +290,34 @@ class Stepping:
             "touchdowns": self.touchdowns,
             "gait": self.params,
         }
+
+
+class GaitView:
+    """Read-only views of a behaviour's :class:`Stepping` (``self.gait``): the plan and the
+    contacts, for plots, tests and metrics."""
+
+    @property
+    def footsteps(self):
+        return self.gait.footsteps
+
+    @property
+    def pattern(self):
+        """The :class:`~sims.gait.WalkingPattern` (on the walk's own clock)."""
+        return self.gait.pattern
+
+    @property
+    def touchdowns(self):
+        return self.gait.touchdowns
+
+    @property
+    def contacts(self):
+        return self.gait.contacts
+
+    @property
+    def params(self):
+        return self.gait.params
+
+    @property
+    def yaw0(self):
+        return self.gait.yaw0
+

@@ -11,10 +11,10 @@ and each foot's contact sequence are :class:`~sims.behaviours.stepping.Stepping`
 from __future__ import annotations
 
 from .base import Behaviour
-from .stepping import Stepping, add_gait_arguments, gait_kwargs
+from .stepping import GaitView, Stepping, add_gait_arguments, gait_kwargs
 
 
-class Walk(Behaviour):
+class Walk(GaitView, Behaviour):
     """Walk a sequence of footsteps (§V-B) with ZMP-preview CoM references and §IV transitions."""
 
     name = "walk"
@@ -36,31 +36,6 @@ class Walk(Behaviour):
         self.gait = Stepping(robot, name=self.name, **gait)
         self.controller = self.gait.controller
         self.duration = self.gait.duration
-
-    # the plan, for plots, tests and metrics
-    @property
-    def footsteps(self):
-        return self.gait.footsteps
-
-    @property
-    def pattern(self):
-        return self.gait.pattern
-
-    @property
-    def touchdowns(self):
-        return self.gait.touchdowns
-
-    @property
-    def contacts(self):
-        return self.gait.contacts
-
-    @property
-    def params(self):
-        return self.gait.params
-
-    @property
-    def yaw0(self):
-        return self.gait.yaw0
 
     def update(self, t, q, v, plant) -> None:
         self.robot.update(q, v)

@@ -22,7 +22,7 @@ from wbc.robot import WORLD_ALIGNED
 from ..gait import min_jerk
 from .base import Behaviour
 from .common import SIDES, arm_joints, contact_schedule, robot_params, set_pd_gains, smoothstep
-from .stepping import Stepping, add_gait_arguments, gait_kwargs
+from .stepping import GaitView, Stepping, add_gait_arguments, gait_kwargs
 
 #: The cleaning task's geometry a robot's description gives in ``[window]`` (lengths in m;
 #: the IK seed of the right arm with the torso yaw first, and its mirror signs for the left).
@@ -316,7 +316,7 @@ def _square(R, n):
 
 
 # ============================================================================ behaviour
-class Window(Behaviour):
+class Window(GaitView, Behaviour):
     """Clean a window with one hand while standing, then while walking along it (§V-E)."""
 
     name = "window"
@@ -508,11 +508,6 @@ class Window(Behaviour):
         self._touching: tuple[str, ...] = ()
         self.touch_links: dict[str, int] = {}  # link set touching the glass -> control steps, after the touch
         self.events: list[dict] = []
-
-    @property
-    def pattern(self):
-        """The walk's :class:`~sims.gait.WalkingPattern` (on the walk's own clock)."""
-        return self.gait.pattern
 
     # ------------------------------------------------------------------ scene
     def setup_scene(self, plant) -> None:
