@@ -114,6 +114,8 @@ import pinocchio as pin
 import wbc
 from contacts import LineContact, PlaneContact, PointContact, foot_contact
 from tasks import ComTask, ContactForceTask, FrameOrientationTask, FramePoseTask, MotionTask, PostureTask
+from wbc.ik import ComTarget, FrameTarget, Posture
+from wbc.ik import solve_ik as wbc_ik
 from wbc.robot import WORLD_ALIGNED
 
 from ..gait import min_jerk
@@ -206,87 +208,27 @@ HARD_WEIGHT = 100.0
 
 def solve_ik(robot, q_init, frames, *, com=None, com_weight=3.0, posture_ref=None, posture_weight=0.03,
              posture_weights=None, iters=400, tol=1e-7):
-    """Damped least-squares inverse kinematics (design time only, not the controller).
+    """The key postures' inverse kinematics (:func:`wbc.ik.solve_ik`, design time only).
 
     ``frames``: list of ``(frame, pin.SE3 target, weight, mask6)`` or ``(..., "le")``: errors in
     world axes ([position; rotation vector]), ``mask`` selects rows; with ``"le"`` the selected
-    position rows are one-sided, x ≤ target (a row counts only while violated: keep a knee or an
-    elbow behind the rungs). ``com``: 3 targets (None = free). ``posture_ref``: configuration the
-    actuated joints are pulled toward, with ``posture_weight`` (or a per-joint array
-    ``posture_weights``). Joint limits are enforced by clamping. Returns ``(q, residuals)``;
-    residuals[frame] = (position error, rotation error) on the selected rows (0 for a satisfied
-    one-sided constraint).
+    position rows are one-sided, x ≤ target (keep a knee or an elbow behind the rungs); a frame
+    weighted ``HARD_WEIGHT`` or more (the contact frames) is an equality. ``com``: 3 targets
+    (None = free). ``posture_ref``: configuration the actuated joints are pulled toward, with
+    ``posture_weight`` (or a per-joint array ``posture_weights``). Returns ``(q, residuals)``;
+    residuals[frame] = (position error, rotation error) on the selected rows.
     """
-    model = robot.model
-    data = model.createData()
-    q = np.array(q_init, dtype=float)
-    lo = model.lowerPositionLimit.copy()
-    hi = model.upperPositionLimit.copy()
-    nfree = 7 if robot.floating_base else 0
-    lo[:nfree], hi[:nfree] = -1e9, 1e9
-    ref = q if posture_ref is None else np.asarray(posture_ref, float)
-    na = model.nv - 6 if robot.floating_base else model.nv
-    wpost = np.full(na, posture_weight) if posture_weights is None else np.asarray(posture_weights, float)
-    Pj = np.eye(model.nv)[model.nv - na:]
-    fids = [(model.getFrameId(f[0]), f[1], f[2] * np.asarray(f[3], float), len(f) > 4 and f[4] == "le") for f in frames]
-    if com is not None:
-        cmask = np.array([0.0 if c is None else com_weight for c in com])
-        ctarget = np.array([0.0 if c is None else c for c in com])
-
-    def errors(fid, T, m, le):
-        M = data.oMf[fid]
-        e = np.concatenate([T.translation - M.translation, pin.log3(T.rotation @ M.rotation.T)])
-        if le:
-            e = np.minimum(e, 0.0)  # only a violation (x above its bound) counts
-        return e * (m != 0)
-
-    for it in range(iters):
-        polish = it >= iters // 2  # soft weights first (robust far away), equalities last
-        pin.computeJointJacobians(model, data, q)
-        pin.updateFramePlacements(model, data)
-        rows, errs, hrows, herrs = [], [], [], []
-        for fid, T, m, le in fids:
-            e = errors(fid, T, m, le)
-            if le and not np.any(e):
-                continue
-            J = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)
-            if polish and not le and np.max(m) >= HARD_WEIGHT:  # contact frames: linearised equalities
-                sel = m != 0
-                hrows.append(J[sel])
-                herrs.append(e[sel])
-            else:
-                rows.append(m[:, None] * J)
-                errs.append(m * e)
-        if com is not None:
-            c = pin.centerOfMass(model, data, q, False)
-            Jc = pin.jacobianCenterOfMass(model, data, q, False)
-            rows.append(cmask[:, None] * Jc)
-            errs.append(cmask * (ctarget - c))
-        dref = pin.difference(model, q, ref)[model.nv - na:]
-        rows.append(wpost[:, None] * Pj)
-        errs.append(wpost * dref)
-        J = np.vstack(rows)
-        e = np.concatenate(errs)
-        H = J.T @ J + (1e-6 + 1e-4 * float(e @ e)) * np.eye(model.nv)
-        if hrows:
-            A = np.vstack(hrows)
-            b = np.concatenate(herrs)
-            K = np.block([[H, A.T], [A, -1e-9 * np.eye(A.shape[0])]])
-            dq = np.linalg.lstsq(K, np.concatenate([J.T @ e, b]), rcond=None)[0][: model.nv]
-        else:
-            dq = np.linalg.solve(H, J.T @ e)
-        n = np.linalg.norm(dq)
-        if n > 0.2:
-            dq *= 0.2 / n
-        q = np.clip(pin.integrate(model, q, dq), lo, hi)
-        if n < tol and polish:
-            break
-    pin.framesForwardKinematics(model, data, q)
-    res = {}
-    for f, (fid, T, m, le) in zip(frames, fids):
-        e = errors(fid, T, m, le)
-        res[f[0]] = (float(np.linalg.norm(e[:3])), float(np.linalg.norm(e[3:])))
-    return q, res
+    targets = []
+    for f in frames:
+        le = len(f) > 4 and f[4] == "le"
+        m = f[2] * np.asarray(f[3], float)
+        targets.append(FrameTarget(f[0], f[1], weight=f[2], mask=f[3], upper_bound=le,
+                                   hard=not le and float(np.max(m)) >= HARD_WEIGHT))
+    posture = Posture(q_init if posture_ref is None else posture_ref,
+                      posture_weight if posture_weights is None else posture_weights)
+    q, result = wbc_ik(robot, q_init, targets, com=None if com is None else ComTarget(com, com_weight),
+                       posture=posture, iterations=iters, tolerance=tol)
+    return q, result.residuals
 
 
 # ============================================================================ plan
