@@ -121,3 +121,19 @@ def test_bad_names_and_sizes(robot):
         solve_ik(robot, q0, [], posture=Posture(q0, np.ones(3)))
     with pytest.raises(wbc.WbcError, match="FrameTarget"):
         solve_ik(robot, q0, ["left_sole_link"])
+
+
+def test_two_targets_on_one_frame_report_both_errors(robot):
+    """A position and an axis target on the same frame: residuals[frame] holds the position
+    error of the one and the angle of the other, as forward kinematics measures them."""
+    q0 = robot.q_reference("half_sitting")
+    arm = [f"arm_left_{i}_joint" for i in range(1, 8)]
+    frame = robot.hands["left"]
+    p = fk(robot, q0, frame).translation + np.array([0.05, 0.0, 0.05])
+    d = np.array([0.0, 0.0, -1.0])
+    q, res = solve_ik(robot, q0, [FrameTarget.position(frame, p, weight=10.0), AxisTarget(frame, d, weight=1.0)],
+                      joints=arm, iterations=30)
+    M = fk(robot, q, frame)
+    assert res.residuals[frame][0] == pytest.approx(np.linalg.norm(M.translation - p), abs=1e-12)
+    assert res.residuals[frame][1] == pytest.approx(np.arccos(np.clip(M.rotation[:, 2] @ d, -1, 1)), abs=1e-9)
+    assert res.residuals[frame][0] > 0 or res.residuals[frame][1] > 0

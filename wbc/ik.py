@@ -85,8 +85,9 @@ class IKResult:
     ``converged``: the step fell below ``tolerance`` and every hard target is within
     ``residual_tolerance``. ``residuals[frame] = (position error, rotation error)`` on the
     selected rows (m, rad; 0 for a satisfied one-sided target; for an axis target the angle
-    between the axes), ``com_error`` the CoM's distance on its constrained rows, ``cost`` the
-    weighted sum of squares of the soft rows (plus ``extra``) at the returned q."""
+    between the axes; the largest of each over the targets on one frame), ``com_error`` the
+    CoM's distance on its constrained rows, ``cost`` the weighted sum of squares of the soft
+    rows (plus ``extra``) at the returned q."""
 
     converged: bool
     iterations: int
@@ -287,7 +288,8 @@ def _result(model, data, q, rows, com, posture, extra, step, iterations, toleran
     res, cost, hard_ok = {}, 0.0, True
     for r in rows:
         pos, rot = r.residual(data)
-        res[r.target.frame] = (pos, rot)
+        old = res.get(r.target.frame, (0.0, 0.0))  # several targets on one frame: the largest of each
+        res[r.target.frame] = (max(old[0], pos), max(old[1], rot))
         if r.hard:
             hard_ok = hard_ok and pos <= residual_tolerance and rot <= residual_tolerance
         else:

@@ -15,7 +15,7 @@ import pinocchio as pin
 
 import wbc
 from contacts import foot_contact
-from tasks import ComTask, FootMomentTask, FrameOrientationTask, FramePoseTask, MotionTask, PostureTask
+from tasks import AngularMomentumTask, ComTask, FootMomentTask, FrameOrientationTask, FramePoseTask, PostureTask
 
 from .base import LOADED_N, Behaviour, contact_segments
 from .stand import ENERGY_WEIGHT, PELVIS_FRAME, TORSO_FRAME, arm_joints, leg_torso_joints
@@ -48,46 +48,6 @@ FLIGHT_POSTURE_SCALE = 1e-2
 AIRBORNE_N = 1.0
 
 PHASES = ("stand", "squat", "push", "flight", "landing", "recover")
-
-
-class AngularMomentumTask(MotionTask):
-    """Centroidal angular momentum damping: k̇ = −K_d k, with k = L / m the angular momentum
-    about the CoM per unit mass (m²/s), so the weights compare with those of accelerations.
-
-    Rows: (A_g q̈ + Ȧ_g q̇)[3:6] / m = −K_d k (A_g the centroidal momentum matrix, Orin &
-    Goswami). With contacts the QP realises it with the contact moments about the CoM and
-    with counter-motions of the limbs; in flight k is conserved and the task is removed.
-    Kept here until it has a home in ``tasks/``."""
-
-    def __init__(self, robot, *, kd=10.0, name: str = "angular_momentum", **kwargs):
-        super().__init__(name, 3, kp=0.0, kd=kd, **kwargs)
-        self._model = robot.model
-        self._data = robot.model.createData()  # its own buffers: robot.data holds the step's drifts
-        self._mass = float(pin.computeTotalMass(robot.model))
-        self._state = None
-
-    def _update(self, robot):
-        if self._state is None or not (np.array_equal(self._state[0], robot.q) and np.array_equal(self._state[1], robot.v)):
-            pin.computeCentroidalMapTimeVariation(self._model, self._data, robot.q, robot.v)
-            m = self._mass  # (computeCentroidalMapTimeVariation leaves data.mass unset)
-            self._J = self._data.Ag[3:] / m
-            self._drift = (self._data.dAg[3:] @ robot.v) / m
-            self._state = (robot.q.copy(), robot.v.copy())
-
-    def error(self, robot):
-        return np.zeros(3)
-
-    def velocity(self, robot):
-        self._update(robot)
-        return self._J @ robot.v
-
-    def jacobian(self, robot):
-        self._update(robot)
-        return self._J
-
-    def drift(self, robot):
-        self._update(robot)
-        return self._drift
 
 
 def quintic(T: float, p0, v0, a0, p1, v1, a1) -> np.ndarray:

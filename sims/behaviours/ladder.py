@@ -113,10 +113,9 @@ import pinocchio as pin
 
 import wbc
 from contacts import LineContact, PlaneContact, PointContact, foot_contact
-from tasks import ComTask, ContactForceTask, FrameOrientationTask, FramePoseTask, MotionTask, PostureTask
+from tasks import ComTask, ContactForceTask, FrameOrientationTask, FramePoseTask, KeepBehindTask, PostureTask
 from wbc.ik import ComTarget, FrameTarget, Posture
 from wbc.ik import solve_ik as wbc_ik
-from wbc.robot import WORLD_ALIGNED
 
 from ..gait import min_jerk
 from ..scene import Ladder as LadderGeometry
@@ -489,35 +488,6 @@ class SwingPath:
 
 
 # ============================================================================ tasks
-class KeepBehindTask(MotionTask):
-    """One row: a frame's origin kept behind ``x_max`` (world x). Added to the controller while
-    the frame is within ``margin`` of its bound (then it pulls it back to ``x_max − margin``),
-    removed when it is clear: a knee near the rung above the foot, for instance."""
-
-    def __init__(self, frame: str, *, name: str, kp: float = 100.0, margin: float = 0.01, **kwargs):
-        super().__init__(name, 1, kp=kp, **kwargs)
-        self.frame = frame
-        self.x_max = np.inf
-        self.margin = float(margin)
-        self._fid = None
-
-    def bind(self, robot):
-        self._fid = robot.frame_id(self.frame)
-        return self
-
-    def x(self, robot) -> float:
-        return float(robot.frame_placement(self._fid).translation[0])
-
-    def error(self, robot):
-        return np.array([min(0.0, self.x_max - self.margin - self.x(robot))])
-
-    def jacobian(self, robot):
-        return robot.frame_jacobian(self._fid, WORLD_ALIGNED)[0:1]
-
-    def drift(self, robot):
-        return robot.frame_drift(self._fid, WORLD_ALIGNED)[0:1]
-
-
 # ============================================================================ behaviour
 #: η of the ladder's QP (see :class:`wbc.QPController`): 1e-3, at which the climb was designed
 #: and validated, not the library's default 0.1

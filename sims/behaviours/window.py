@@ -15,8 +15,9 @@ import numpy as np
 import pinocchio as pin
 
 import wbc
-from contacts import Contact
-from tasks import ContactForceTask, FrameOrientationTask, FramePositionTask, MotionTask, PostureTask
+from contacts import NormalContact
+from tasks import AxisTask, ContactForceTask, FrameOrientationTask, FramePositionTask, PlanarPositionTask, PostureTask
+from wbc.ik import AxisTarget, FrameTarget, solve_ik
 from wbc.robot import WORLD_ALIGNED
 
 from ..gait import min_jerk
@@ -65,259 +66,52 @@ SLIP_EPS = 0.005
 LOADED = 5.0
 
 
-# ============================================================================ contact
-class NormalContact(Contact):
-    """A 1-D unilateral contact: only the normal motion of a point is constrained, optionally
-    with the kinetic (Coulomb) friction of the sliding point in its force.
-
-    The frame's origin may slide freely in the contact plane; along the fixed world direction
-    ``normal`` (the environment's outward normal, pointing into the robot) its acceleration is
-    constrained, ``nᵀ(J_p q̈ + J̇_p q̇) = −damping · nᵀ ṗ`` (``damping`` = 0: the rigid contact of
-    the paper; > 0 damps a residual normal velocity). One force component ``Fz`` = nᵀ f, the
-    force of the robot on the environment along n (pushing: Fz < 0), with the conditions
-    ``a f_min ≤ −Fz ≤ a f_max`` (``a`` the §IV activation).
-
-    ``friction`` = 0: no friction, tangential forces are outside the model. ``friction`` = μ > 0:
-    a *sliding* contact. The glass then pushes on the robot with −Fz n and rubs it with the
-    kinetic friction μ Fz ŝ against the sliding velocity of the touching point (ŝ its in-plane
-    velocity over max(|v|, ``slip_eps``): Coulomb's law, regularised at rest), so the force of
-    the robot on the environment is f = Fz (n − μ ŝ), applied at the touching point, ``offset``
-    along −n from the frame's origin (a ball's centre: its radius). In eq. (2) the force enters
-    through J_fᵀ Fz, J_f = nᵀ J_p − μ ŝᵀ J_t (J_t the touching point's Jacobian); the contact's
-    one row must both carry the force and state the constraint, so the row is J_f and its drift
-    is chosen so that J_f q̈ + drift = 0 is the normal constraint when the touching point's
-    tangential acceleration is ``expected_acceleration`` (world; the behaviour sets its path's),
-    nᵀ p̈ = μ ŝᵀ(p̈_t − expected) instead of 0: small, and 0 along a path at constant speed.
-    The friction is then in the controller's model instead of a disturbance for the feedback
-    of the other tasks to reject (through the arm's dynamics, the wrist's above all).
-    """
-
-    rows = (2,)
-    component_names = ("Fz",)
-    kind = "normal"
-
-    def __init__(self, frame: str, normal, *, f_min: float = 1.0, f_max: float = 200.0, damping: float = 0.0,
-                 friction: float = 0.0, offset: float = 0.0, slip_eps: float = 0.01, **kwargs):
-        n = np.asarray(normal, dtype=float).reshape(3)
-        if not np.linalg.norm(n) > 0:
-            raise wbc.WbcError(f"{frame}: the contact normal must be a non-zero 3-vector, got {normal}")
-        if not (friction >= 0 and math.isfinite(friction)) or not slip_eps > 0:
-            raise wbc.WbcError(f"{frame}: friction must be ≥ 0 and slip_eps > 0, got {friction}, {slip_eps}")
-        kwargs.setdefault("mu", 1.0)
-        super().__init__(frame, f_min=f_min, f_max=f_max, **kwargs)
-        self.normal = tuple(float(x) for x in n / np.linalg.norm(n))  # a tuple: the QP caches blocks by value
-        self.damping = float(damping)
-        self.friction = float(friction)
-        self.offset = float(offset)
-        self.slip_eps = float(slip_eps)
-        self.expected_acceleration = np.zeros(3)
-        self.qdd_estimate = None
-        self.slip_velocity = None
-
-    def slip_direction(self, robot) -> np.ndarray:
-        """ŝ: the sliding velocity over max(|v|, slip_eps) (|ŝ| ≤ 1); the velocity is
-        ``slip_velocity`` if set (the commanded one: see :class:`Window`), else the touching
-        point's, from the state."""
-        n = np.asarray(self.normal)
-        if self.slip_velocity is not None:
-            v = np.array(self.slip_velocity, dtype=float)
-        else:
-            V = robot.frame_velocity(self.frame_id(robot), WORLD_ALIGNED)
-            v = V[:3] + np.cross(V[3:], -self.offset * n)
-        v -= (n @ v) * n
-        return v / max(float(np.linalg.norm(v)), self.slip_eps)
-
-    def jacobian(self, robot) -> np.ndarray:
-        J = robot.frame_jacobian(self.frame_id(robot), WORLD_ALIGNED)
-        n = np.asarray(self.normal)
-        row = n @ J[:3]
-        if self.friction:
-            s = self.slip_direction(robot)
-            # the touching point o = −offset n from the origin: v_t = v + ω × o, so
-            # ŝᵀ J_t = ŝᵀ J_p + (o × ŝ)ᵀ J_ω
-            row = row - self.friction * (s @ J[:3] + np.cross(-self.offset * n, s) @ J[3:])
-        return row[None, :]
-
-    def drift(self, robot) -> np.ndarray:
-        n = np.asarray(self.normal)
-        fid = self.frame_id(robot)
-        d = robot.frame_drift(fid, WORLD_ALIGNED)[:3]
-        a = n @ d
-        if self.damping:
-            a += self.damping * float(n @ robot.frame_velocity(fid, WORLD_ALIGNED)[:3])
-        if self.friction:
-            s = self.slip_direction(robot)
-            if self.qdd_estimate is not None:  # ŝᵀ J_t q̈ as the controller's last q̈ makes it
-                J = robot.frame_jacobian(fid, WORLD_ALIGNED)
-                o = -self.offset * n
-                a += self.friction * float((s @ J[:3] + np.cross(o, s) @ J[3:]) @ self.qdd_estimate)
-            else:
-                a += self.friction * float(s @ (self.expected_acceleration - d))
-        return np.array([a])
-
-    def friction_force(self, robot, Fz: float) -> np.ndarray:
-        """The modelled friction part of f (robot on environment, world): −μ Fz ŝ."""
-        if not self.friction:
-            return np.zeros(3)
-        return -self.friction * float(Fz) * self.slip_direction(robot)
-
-    def inequalities(self):
-        fmin, fmax = self.normal_bounds()
-        rows, rhs = [[1.0], [-1.0]], [-fmin, fmax]  # Fz ≤ −a f_min, −Fz ≤ a f_max
-        if not math.isfinite(fmax):
-            rows, rhs = rows[:1], rhs[:1]
-        return np.array(rows), np.array(rhs)
-
-    def margins(self, f) -> dict[str, float]:
-        """``normal`` (n − a f_min) and ``normal_max`` (a f_max − n), n = −Fz."""
-        f = np.asarray(f, dtype=float).reshape(-1)
-        n = -float(f[0])
-        fmin, fmax = self.normal_bounds()
-        return {"normal": n - fmin, "normal_max": fmax - n}
-
-    def __repr__(self):
-        fr = f", friction={self.friction:g}" if self.friction else ""
-        return f"NormalContact({self.frame!r}, normal={self.normal}{fr})"
-
-
-# ============================================================================ task
-class PlanarPositionTask(MotionTask):
-    """Position of a frame's origin along chosen world directions (the rows of ``axes``,
-    orthonormal, m × 3): x = P p, with P = ``axes``, J = P J_p (LOCAL_WORLD_ALIGNED).
-    Here the two tangent directions of the window: the motion half of hybrid control."""
-
-    def __init__(self, frame: str, axes, *, name: str | None = None, **kwargs):
-        P = np.atleast_2d(np.asarray(axes, dtype=float))
-        if P.shape[1] != 3:
-            raise wbc.WbcError(f"axes must be m x 3, got shape {P.shape}")
-        super().__init__(name or f"{frame}_planar", P.shape[0], **kwargs)
-        self.frame = frame
-        self.P = P
-        self.target = None  # a world point (3,)
-        self._fid = None
-
-    def bind(self, robot):
-        self._fid = robot.frame_id(self.frame)
-        return self
-
-    def _frame(self, robot):
-        if self._fid is None:
-            self.bind(robot)
-        return self._fid
-
-    def set_target(self, point, velocity=None, acceleration=None) -> None:
-        """World point (3,), velocity and acceleration (3,): only their in-plane parts count."""
-        self.target = np.asarray(point, dtype=float).reshape(3).copy()
-        self.set_velocity_reference(None if velocity is None else self.P @ np.asarray(velocity, float),
-                                    None if acceleration is None else self.P @ np.asarray(acceleration, float))
-
-    def error(self, robot):
-        p = robot.frame_placement(self._frame(robot)).translation
-        if self.target is None:
-            self.target = p.copy()
-        return self.P @ (self.target - p)
-
-    def jacobian(self, robot):
-        return self.P @ robot.frame_jacobian(self._frame(robot), WORLD_ALIGNED)[:3]
-
-    def drift(self, robot):
-        return self.P @ robot.frame_drift(self._frame(robot), WORLD_ALIGNED)[:3]
-
-    def __repr__(self):
-        return f"PlanarPositionTask({self.frame!r}, dim={self.dim}, kp={self.kp[0]:g}, weight={self.weight:g})"
-
-
-class AxisTask(MotionTask):
-    """Direction of a frame's z axis: it along the world unit vector ``axis`` (2 rows, the
-    rotation's components on the rows of ``tangents``, an orthonormal 2 × 3 basis of the plane
-    ⟂ ``axis``); the rotation about ``axis`` stays free. Error z × axis (the rotation vector
-    taking z to ``axis``, exact in direction, sin of the angle in size), J = P J_ω.
-    Here: the hand's axis square to the glass, its spin about the normal left to the arm (a
-    ball touches the glass the same whatever the spin)."""
-
-    def __init__(self, frame: str, axis, tangents, *, name: str | None = None, **kwargs):
-        P = np.atleast_2d(np.asarray(tangents, dtype=float))
-        super().__init__(name or f"{frame}_axis", P.shape[0], **kwargs)
-        self.frame = frame
-        self.axis = np.asarray(axis, dtype=float).reshape(3) / np.linalg.norm(axis)
-        self.P = P
-        self._fid = None
-
-    def _frame(self, robot):
-        if self._fid is None:
-            self._fid = robot.frame_id(self.frame)
-        return self._fid
-
-    def error(self, robot):
-        z = robot.frame_placement(self._frame(robot)).rotation[:, 2]
-        return self.P @ np.cross(z, self.axis)
-
-    def jacobian(self, robot):
-        return self.P @ robot.frame_jacobian(self._frame(robot), WORLD_ALIGNED)[3:]
-
-    def drift(self, robot):
-        return self.P @ robot.frame_drift(self._frame(robot), WORLD_ALIGNED)[3:]
-
-    def __repr__(self):
-        return f"AxisTask({self.frame!r}, axis={self.axis.tolist()}, kp={self.kp[0]:g}, weight={self.weight:g})"
-
-
 # ============================================================================ IK
 def arm_ik(robot, q_ref, joints, frame, position, normal, seeds, *, push=0.0, margins=0.35, max_yaw=None,
            yaw_index=None):
-    """Design-time IK (the rest of the body at ``q_ref``): ``frame`` at ``position`` with its z
-    axis along ``normal``, over ``joints`` (an arm, optionally with a torso joint), by bounded
-    least squares; secondary terms keep the joints ``margins`` rad away from their limits and
-    the static torques (gravity + a push of ``push`` N along −normal) small relative to the
-    torque limits; ``max_yaw`` softly bounds joint ``yaw_index``. Returns (q, position error,
-    axis error in degrees, max static torque / limit)."""
-    from scipy.optimize import least_squares
-
+    """Design-time IK (the rest of the body at ``q_ref``, :func:`wbc.ik.solve_ik`): ``frame`` at
+    ``position`` with its z axis along ``normal``, over ``joints`` (an arm, optionally with a
+    torso joint), from each of ``seeds`` (the lowest cost wins); secondary terms keep the joints
+    ``margins`` rad away from their limits and the static torques (gravity + a push of ``push``
+    N along −normal) small relative to the torque limits; ``max_yaw`` softly bounds joint
+    ``yaw_index``. Returns (q, position error, axis error in degrees, max static torque / limit)."""
     model = robot.model
     data = model.createData()
-    fid = model.getFrameId(frame)
+    fid = robot.frame_id(frame)
     jid = [model.getJointId(j) for j in joints]
     iq = np.array([model.joints[j].idx_q for j in jid])
     iv = np.array([model.joints[j].idx_v for j in jid])
     lo, hi = model.lowerPositionLimit[iq], model.upperPositionLimit[iq]
     lim = np.array([robot.torque_limits[robot.actuated_joint_names.index(j)] for j in joints])
     marg = np.broadcast_to(np.asarray(margins, float), lo.shape)
-    position = np.asarray(position, float)
     normal = np.asarray(normal, float)
-    q = np.array(q_ref, dtype=float)
 
-    def fk(x):
-        q[iq] = x
-        pin.framesForwardKinematics(model, data, q)
-        return data.oMf[fid]
-
-    def static_torque(x):
-        q[iq] = x
+    def static_torque(q):
         pin.computeJointJacobians(model, data, q)
         pin.updateFramePlacements(model, data)
-        J = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)[:3, iv]
+        J = pin.getFrameJacobian(model, data, fid, WORLD_ALIGNED)[:3, iv]
         return (pin.computeGeneralizedGravity(model, data, q)[iv] - J.T @ (push * normal)) / lim
 
-    def residual(x):
-        M = fk(x)
+    def secondary(q):
+        x = q[iq]
         m = np.minimum(x - lo, hi - x)
-        out = [100.0 * (M.translation - position), 30.0 * (M.rotation[:, 2] - normal),
-               np.maximum(0.0, marg - m) / marg, 0.5 * static_torque(x)]
+        out = [np.maximum(0.0, marg - m) / marg, 0.5 * static_torque(q)]
         if max_yaw is not None:
             out.append([3.0 * max(0.0, abs(x[yaw_index]) - max_yaw)])
         return np.concatenate(out)
 
+    targets = [FrameTarget.position(frame, position, weight=100.0), AxisTarget(frame, normal, weight=30.0)]
     best = None
     for s in seeds:
-        sol = least_squares(residual, np.clip(np.asarray(s, float), lo + 1e-6, hi - 1e-6), bounds=(lo, hi))
-        if best is None or sol.cost < best.cost:
-            best = sol
-    M = fk(best.x)
-    out = q.copy()
-    err = float(np.linalg.norm(M.translation - position))
-    ang = float(np.degrees(np.arccos(np.clip(M.rotation[:, 2] @ normal, -1.0, 1.0))))
-    ratio = float(np.max(np.abs(static_torque(best.x))))
-    return out, err, ang, ratio
+        q0 = np.array(q_ref, dtype=float)
+        q0[iq] = np.clip(np.asarray(s, float), lo + 1e-6, hi - 1e-6)
+        q, res = solve_ik(robot, q0, targets, joints=joints, extra=secondary)
+        if best is None or res.cost < best[1].cost:
+            best = (q, res)
+    q, res = best
+    ang = float(np.degrees(res.residuals[frame][1]))
+    ratio = float(np.max(np.abs(static_torque(q))))
+    return q, res.residuals[frame][0], ang, ratio
 
 
 def _square(R, n):
