@@ -206,24 +206,45 @@ def solve_ik(robot, q0, targets: Sequence = (), *, com: ComTarget | None = None,
     q = check_vector("q0", q0, model.nq).copy()
     rows = [_Row(robot, t) for t in targets]
     cols = _free_columns(robot, joints, fixed_base)
+    terms = _Terms(robot, rows, com, posture, extra, cols)
     lo = model.lowerPositionLimit.copy()
     hi = model.upperPositionLimit.copy()
     if robot.floating_base:
         lo[:7], hi[:7] = -1e9, 1e9
-    if posture is not None:
-        ref, P, wpost, keep = _posture_rows(robot, posture, cols)
-        na = model.nv - 6 if robot.floating_base else model.nv
-    if com is not None:
-        cmask = np.array([0.0 if c is None else com.weight for c in com.position])
-        ctarget = np.array([0.0 if c is None else c for c in com.position])
     has_hard = any(r.hard for r in rows)
     n, it = np.inf, 0
     for it in range(iterations):
         polish = it >= iterations // 2 or not has_hard  # soft weights first (robust far away), equalities last
+        dq = _step(model.nv, *terms.linearise(model, data, q, polish), cols, damping)
+        n = float(np.linalg.norm(dq))
+        if n > max_step:
+            dq *= max_step / n
+        q = np.clip(pin.integrate(model, q, dq), lo, hi)
+        if n < tolerance and polish:
+            break
+    return q, _result(model, data, q, rows, com, posture, extra, n, it + 1, tolerance, residual_tolerance)
+
+
+class _Terms:
+    """Every row of the problem, linearised at q: the targets, the CoM, ``extra``, the posture."""
+
+    def __init__(self, robot, rows, com, posture, extra, cols):
+        model = robot.model
+        self.rows, self.com, self.posture, self.extra, self.cols = rows, com, posture, extra, cols
+        if posture is not None:
+            self.ref, self.P, self.wpost, self.keep = _posture_rows(robot, posture, cols)
+            self.na = model.nv - 6 if robot.floating_base else model.nv
+        if com is not None:
+            self.cmask = np.array([0.0 if c is None else com.weight for c in com.position])
+            self.ctarget = np.array([0.0 if c is None else c for c in com.position])
+
+    def linearise(self, model, data, q, polish: bool):
+        """(J_s, e_s, J_h, e_h): lists of the weighted soft rows and of the hard ones (the hard
+        targets while ``polish``, else soft)."""
         pin.computeJointJacobians(model, data, q)
         pin.updateFramePlacements(model, data)
         Js, es, Jh, eh = [], [], [], []
-        for r in rows:
+        for r in self.rows:
             e = r.error(data)
             if r.le and not np.any(e):
                 continue
@@ -235,27 +256,20 @@ def solve_ik(robot, q0, targets: Sequence = (), *, com: ComTarget | None = None,
             else:
                 Js.append(r.m[:, None] * J)
                 es.append(r.m * e)
-        if com is not None:
+        if self.com is not None:
             c = pin.centerOfMass(model, data, q, False)
             Jc = pin.jacobianCenterOfMass(model, data, q, False)
-            Js.append(cmask[:, None] * Jc)
-            es.append(cmask * (ctarget - c))
-        if extra is not None:
-            r0 = np.asarray(extra(q), float)
-            Js.append(_fd_jacobian(model, q, extra, r0, cols))
+            Js.append(self.cmask[:, None] * Jc)
+            es.append(self.cmask * (self.ctarget - c))
+        if self.extra is not None:
+            r0 = np.asarray(self.extra(q), float)
+            Js.append(_fd_jacobian(model, q, self.extra, r0, self.cols))
             es.append(-r0)
-        if posture is not None:
-            dref = pin.difference(model, q, ref)[model.nv - na:]
-            Js.append(wpost[:, None] * P)
-            es.append(wpost * dref[keep])
-        dq = _step(model.nv, Js, es, Jh, eh, cols, damping)
-        n = float(np.linalg.norm(dq))
-        if n > max_step:
-            dq *= max_step / n
-        q = np.clip(pin.integrate(model, q, dq), lo, hi)
-        if n < tolerance and polish:
-            break
-    return q, _result(model, data, q, rows, com, posture, extra, n, it + 1, tolerance, residual_tolerance)
+        if self.posture is not None:
+            dref = pin.difference(model, q, self.ref)[model.nv - self.na:]
+            Js.append(self.wpost[:, None] * self.P)
+            es.append(self.wpost * dref[self.keep])
+        return Js, es, Jh, eh
 
 
 def _step(nv, Js, es, Jh, eh, cols, damping) -> np.ndarray:
