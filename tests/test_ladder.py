@@ -257,7 +257,7 @@ def _arm_range_by_sampling():
 def test_a_ladder_spaced_beyond_the_arms_range_is_refused_before_the_run():
     """0.5 m of rise per rung: more than the arm's range between the elbow's joint limit and a
     straight arm (the behaviour's number within 5 mm of the range by forward kinematics)."""
-    from sims.behaviours.ladder_design import LadderOutOfReach
+    from sims.behaviours.ladder.design import LadderOutOfReach
 
     with pytest.raises(LadderOutOfReach, match=r"arm's reach range (\d\.\d+) m") as err:
         Ladder(wbc.load_robot("talos"), rungs=1, spacing=0.5)
@@ -284,7 +284,7 @@ def test_a_key_posture_out_of_reach_refuses_the_ladder_naming_the_limit():
     """check_key_postures on key postures as the IK returns them: one within the tolerance
     passes, one that misses names the frame, its miss and the joint left at a bound."""
     from sims.behaviours.ladder import Key, Stance
-    from sims.behaviours.ladder_design import LadderOutOfReach, check_key_postures, joints_at_limits
+    from sims.behaviours.ladder.design import LadderOutOfReach, check_key_postures, joints_at_limits
 
     robot = wbc.load_robot("talos")
     m = robot.model
@@ -307,7 +307,7 @@ def test_collision_model_of_the_ladder_is_conservative_against_the_plant():
     """The QP's model of the ladder (rungs as capsules, rails as boxes) and the fitted capsules
     of the limbs: each limb's model distance to the ladder is at most the plant's (PyBullet's
     closest points between the link's meshes and the ladder's bodies), and not far below it."""
-    from sims.behaviours.ladder_collision import ladder_collisions
+    from sims.behaviours.ladder.collision import ladder_collisions
 
     robot = wbc.load_robot("talos")
     q = robot.q_reference("half_sitting").copy()

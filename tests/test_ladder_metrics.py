@@ -7,7 +7,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from sims.behaviours.ladder_metrics import force_peak_ratios, hand_wrenches, unplanned_contact_forces
+from sims.behaviours.ladder.metrics import force_peak_ratios, hand_wrenches, unplanned_contact_forces
 
 
 def _pt(body, link, dist, fn):

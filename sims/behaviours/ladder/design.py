@@ -1,21 +1,11 @@
 """What a robot can climb, from its kinematic model: limb lengths and ranges, and the checks
 that refuse a ladder before the run (:class:`LadderOutOfReach`, a :class:`wbc.WbcError`).
 
-The climbing cycle (:mod:`sims.behaviours.ladder`) moves one limb at a time and raises the
-body by one rung's rise r = spacing · sin α per cycle while the hands hold their rungs and
-the feet theirs. Three necessary conditions follow, each computed from the robot's model
-(joint placements at the neutral configuration, position limits), not from constants:
-
-* **arms** — while the body rises the shoulder-to-grasp distance changes by r (the hands
-  stay on their rungs): r must fit in the arm's range, from its length with the elbow at its
-  flexion limit to the straight arm (both by forward kinematics).
-* **legs** — likewise the hip-to-sole distance of the leg that stepped up changes by r
-  between the raised and the extended posture: r must fit in the leg's range (the knee at
-  its flexion limit, the leg straight).
-* **reach at the incline** — the torso stays upright and behind the rungs, the shoulder
-  above the ankle (which is ``ankle_back`` behind the rung under the sole); the ladder's
-  plane then lies (h_s·cot α + ankle_back)·sin α from the shoulder, h_s the shoulder's height
-  above the sole in the reference posture: the straight arm must reach that plane.
+The body rises r = spacing · sin α per climbing cycle while the hands hold their rungs and the
+feet theirs, so r must fit in the arm's range and in the leg's (each from its length with the
+middle hinge at its flexion limit to the straight limb, by forward kinematics), and at an
+incline the ladder's plane must be within the straight arm from the upright shoulders. Each is
+computed from the robot's model, not from constants. See docs/ladder.md.
 """
 
 from __future__ import annotations
