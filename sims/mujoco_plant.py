@@ -1,42 +1,12 @@
 """MuJoCo physics plant for a :class:`wbc.Robot`: the same interface and conventions as
 :class:`sims.plant.PyBulletPlant`, a second physics engine under the same behaviours.
 
-Conventions on the interface (identical to the PyBullet plant):
-
-* ``q = [x y z qx qy qz qw, joints]``: the URDF base link origin in the world and its unit
-  quaternion (x, y, z, w); joints in Pinocchio's order, mapped to MuJoCo's joints by name.
-* ``v = [v_base, ω_base, joint rates]``, the base twist in the BASE frame (Pinocchio LOCAL).
-* ``tau_k``: the k actuated torques in ``robot.actuated_joint_names`` order, applied as
-  generalised forces (``qfrc_applied``) on the actuated joints' dofs.
-* Forces and placements in the WORLD frame; wrenches ``[force; moment]``; contact forces
-  reported ON the robot (the logger flips them to the robot-on-environment sign of the paper).
-
-MuJoCo's own conventions, converted at the boundary:
-
-* a free joint's ``qpos`` is ``[x y z qw qx qy qz]`` of the body frame (the URDF link frame,
-  not the inertial frame); its ``qvel`` is the linear velocity of the body origin in the WORLD
-  frame followed by the angular velocity in the BODY frame.
-* ``mj_contactForce`` gives a contact's force in the contact frame (normal first), the force
-  that geom1 applies to geom2 along the normal pointing from geom1 to geom2.
-* friction: a contact uses the friction of the geom with the higher ``priority``; every
-  static surface has priority 1 and the robot's geoms 0, so the value given for a surface
-  (``ground_friction``, ``add_box(..., friction=)``) is the effective Coulomb coefficient, as
-  in the PyBullet plant (where the robot's links are 1.0 and coefficients multiply).
-
-The model is built with :class:`mujoco.MjSpec` from the URDF patched by
-:func:`sims.plant.patch_urdf` (absolute mesh paths, the behaviour's extra collision shapes),
-every URDF link kept as its own body (``fusestatic="false"``), a free joint on the root. The
-scene a behaviour adds after construction (boxes, cylinders, welds, collision filters) edits
-the spec; the model is recompiled before the next step, the state carried over.
-
-Contact model (the parameters in :data:`CONTACT`, see docs/mujoco.md): soft contacts with the
-default ``solref`` (time constant 0.02 s = 20 steps at 1 ms, damping ratio 1) and ``solimp``
-(0.9, 0.95, 1 mm), elliptic friction cones (``condim`` 3: sliding friction, no torsional or
-rolling friction, like the PyBullet plant), ``impratio`` 10 (friction constraints ten times
-stiffer than the normal ones: less creep at a given tangential load), the Newton solver with a
-tight tolerance and a few ``noslip`` iterations (post-processing that removes the soft model's
-slip where the cone is not saturated), the ``implicitfast`` integrator. The robot's geoms do
-not collide with each other (PyBullet loads a URDF without self-collision).
+MuJoCo's own conventions (a free joint's ``[x y z qw qx qy qz]`` and its world-linear /
+body-angular velocity, contact forces of geom1 on geom2 in the contact frame, friction by geom
+priority) are converted at the boundary. The model is built with :class:`mujoco.MjSpec` from
+the URDF patched by :func:`sims.plant.patch_urdf`, every URDF link its own body; the scene a
+behaviour adds edits the spec and the model is recompiled before the next step. The contact
+model's parameters are in :data:`CONTACT`. Details: docs/plants.md and docs/mujoco.md.
 """
 
 from __future__ import annotations

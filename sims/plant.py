@@ -1,39 +1,13 @@
 """PyBullet physics plant for a :class:`wbc.Robot`.
 
-The plant simulates the *same* URDF that :func:`wbc.load_robot` gave to Pinocchio, with the
-conventions of Pinocchio on its interface, so a controller written against ``robot.model``
-can drive it without any conversion:
-
-* ``q = [x y z qx qy qz qw, joints]``: position of the URDF *base link origin* in the world
-  and its orientation as a unit quaternion (x, y, z, w) — the order Pinocchio's FreeFlyer and
-  PyBullet both use.
-* ``v = [v_base, ω_base, joint rates]``: linear velocity of the base link origin and angular
-  velocity of the base, both expressed in the BASE frame (Pinocchio's LOCAL twist).
-* ``tau_k``: the k actuated torques, in ``robot.actuated_joint_names`` order (Γ^k of (19)).
-* Forces, positions and placements given to or returned by the plant are in the WORLD frame
-  unless a frame is passed explicitly (:meth:`PyBulletPlant.contact_wrench`); wrenches are
-  6-vectors ``[force; moment]`` (Pinocchio's linear-first order).
-
-PyBullet's own conventions differ, and the plant converts at the boundary:
-
-* ``get/resetBasePositionAndOrientation`` work on the base link's INERTIAL frame (centre of
-  mass, principal axes), not on the URDF link frame; the plant applies/undoes the local
-  inertial pose ``getDynamicsInfo(body, -1)[3:5]``.
-* ``get/resetBaseVelocity`` are world-frame velocities at the inertial frame origin (the base
-  COM); the plant converts them from/to the local twist at the URDF origin (lever arm
-  ω × r_com).
-* ``getLinkState(...)[0:2]`` is the link COM frame, ``[4:6]`` the URDF link frame.
-* ``createConstraint`` frames are relative to the links' COM frames.
-* Contact friction is the product of the two surfaces' ``lateralFriction``: the robot's links
-  are set to 1.0, so the value given for a surface (``ground_friction``, ``add_box(...,
-  friction=)``) is the effective Coulomb coefficient.
-
-Links are named as in the URDF. The plant loads the URDF without merging fixed links, so
-every URDF link (e.g. Talos's ``left_sole_link``) is a PyBullet link. A name that only exists
-as a Pinocchio frame (G1's ``left_sole_link``, added by the loader) is resolved to the URDF
-link it is attached to plus the frame's offset. Contacts are always summed over the *rigid
-body* a link belongs to (the link and every link welded to it by fixed joints): on Talos the
-sole box collision is on ``leg_left_6_link`` and its contacts count for ``left_sole_link``.
+It simulates the same URDF that :func:`wbc.load_robot` gave to Pinocchio and speaks
+Pinocchio's conventions on its interface: ``q = [x y z qx qy qz qw, joints]`` (the URDF base
+link origin), ``v`` with the base twist in the BASE frame, ``tau_k`` in
+``robot.actuated_joint_names`` order, world-frame forces and placements, wrenches
+``[force; moment]``. PyBullet's own conventions (the base's inertial frame, world-frame base
+velocities at the COM, link COM frames, multiplied friction coefficients) are converted at the
+boundary. Links are named as in the URDF; contacts are summed over the rigid body a link
+belongs to. Details: docs/plants.md.
 """
 
 from __future__ import annotations
