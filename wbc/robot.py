@@ -433,26 +433,15 @@ def _place_on_ground(robot: Robot, q: np.ndarray) -> np.ndarray:
     return q
 
 
-def _feet_ik(robot: Robot, q: np.ndarray, targets: dict, iterations: int = 50) -> np.ndarray:
-    """Joint configuration (base fixed) that puts the given frames at their world targets:
-    damped Gauss-Newton on the frames' 6-D errors."""
-    model, data = robot.model, robot.model.createData()
-    q = q.copy()
-    free = np.arange(6 if robot.floating_base else 0, model.nv)
-    for _ in range(iterations):
-        pin.framesForwardKinematics(model, data, q)
-        pin.computeJointJacobians(model, data, q)
-        errs, jacs = [], []
-        for frame, target in targets.items():
-            fid = robot.frame_id(frame)
-            errs.append(pin.log6(data.oMf[fid].actInv(target)).vector)
-            jacs.append(pin.getFrameJacobian(model, data, fid, LOCAL)[:, free])
-        e, J = np.concatenate(errs), np.vstack(jacs)
-        if np.linalg.norm(e) < 1e-10:
-            break
-        dv = np.zeros(model.nv)
-        dv[free] = J.T @ np.linalg.solve(J @ J.T + 1e-8 * np.eye(J.shape[0]), e)
-        q = pin.integrate(model, q, dv)
+def _feet_ik(robot: Robot, q: np.ndarray, targets: dict) -> np.ndarray:
+    """Joint configuration (base fixed) that puts the given frames at their world placements
+    (:func:`wbc.ik.solve_ik`, every 6-D error row hard)."""
+    from .ik import FrameTarget, solve_ik
+
+    q, res = solve_ik(robot, q, [FrameTarget(frame, M, hard=True) for frame, M in targets.items()], fixed_base=True)
+    if not res.converged:
+        raise WbcError(f"robot {robot.name!r}: no posture puts {sorted(targets)} at their targets "
+                       f"(residuals {res.residuals})")
     return q
 
 
