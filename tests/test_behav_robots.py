@@ -133,6 +133,36 @@ def test_romeo_from_its_description_alone_stands_one_second_in_pybullet():
     assert m["normal_force_prediction_error"]["max"] < 0.05
 
 
+def test_a_root_link_without_inertial_is_not_welded_to_the_world():
+    """Romeo's URDF root (base_link) has no <inertial>: the plant gives it 1 mg, not PyBullet's
+    fixed-base 0 kg, so the robot released 0.5 m above the ground falls ½ g t² in 0.2 s."""
+    from sims.plant import PyBulletPlant
+
+    robot = wbc.load_robot("romeo")
+    plant = PyBulletPlant(robot)
+    q = robot.q_reference()
+    q[2] += 0.5
+    plant.reset(q, np.zeros(robot.nv))
+    for _ in range(200):
+        plant.step(np.zeros(robot.k))
+    z = plant.state()[0][2]
+    assert q[2] - z == pytest.approx(0.5 * 9.81 * 0.2**2, rel=0.05)
+
+
+@pytest.mark.slow
+def test_romeo_walks_six_steps_from_its_description_alone():
+    """Six steps of the default gait ([walk] of romeo.toml): no fall, every step landed where
+    planned (2 cm), the feet's midpoint where the last two footsteps put it (2 cm)."""
+    beh = Walk(wbc.load_robot("romeo"), steps=6)
+    m = Runner(beh, RunConfig(duration=beh.duration, quiet=True, baseline=False)).run()
+    assert not m["fell"] and m["qp_failures"] == 0
+    assert m["steps"] == 6 and m["touchdown_error_m"] < 0.02
+    start = np.mean([p for p, _ in beh.pattern.initial_feet.values()], axis=0)
+    planned = np.linalg.norm(0.5 * (beh.footsteps[-1].position + beh.footsteps[-2].position)[:2] - start[:2])
+    assert m["distance_m"] == pytest.approx(planned, abs=0.02)
+    assert m["max_foot_slip_m"] < 0.05
+
+
 def test_romeo_walk_plans_from_its_description():
     """The walk's gait defaults come from [walk] of the description."""
     beh = Walk(wbc.load_robot("romeo"), steps=2)

@@ -6,10 +6,8 @@ orientations and a leg/torso posture at low gain keep the shape; the §V-A inter
 task sets the foot moments to zero except about the foot-to-foot axis. The arms carry no
 operational task: the acceleration-energy objective holds them against gravity and a push
 moves them while the CoM returns — the compliance the paper describes. A posture at low gain
-(the walking's) brings them back afterwards: without it nothing does, and after two 150 N
-pushes the arms had drifted onto their URDF limits, resting there for 67 % of a 7 s run
-(``--no-arm-posture``; ``joint_limits`` in metrics.json; 0.5 % with it, the same push
-recovery).
+(the walking's) brings them back afterwards; without it (``--no-arm-posture``) nothing does
+and repeated pushes leave them on their URDF limits (``joint_limits`` in metrics.json).
 """
 
 from __future__ import annotations
@@ -32,6 +30,7 @@ STAND_GAINS = {
     "arms": {"kp": 10.0, "weight": 0.1},
     "foot_moments": {"weight": 1e-4},
 }
+
 
 class Stand(Behaviour):
     """Stand on two feet from half-sitting; CoM balance absorbs pushes (§V-A)."""
