@@ -16,7 +16,7 @@ import sys
 from pathlib import Path
 
 import wbc
-from wbc.robots import builtin_names
+from wbc.robots import builtin_names, description_path
 
 from .perturb import Perturbations
 from .runner import PushSpec, RunConfig, Runner
@@ -24,7 +24,7 @@ from .summary import summary_lines
 
 
 def _common(p: argparse.ArgumentParser, duration: float) -> None:
-    p.add_argument("--robot", default="talos", metavar="NAME|FILE.toml",
+    p.add_argument("--robot", default="talos", metavar="NAME|FILE.toml", type=robot_argument,
                    help=f"a robot description: a built-in one ({', '.join(builtin_names())}) or the path of a "
                         "description file (docs/extending.md, 'Add a robot')")
     p.add_argument("--duration", type=float, default=duration,
@@ -58,6 +58,16 @@ def _common(p: argparse.ArgumentParser, duration: float) -> None:
                    help="after the run, replay its control steps without the plant and report the controller's "
                         "time back to back (controller_time_replayed_us; default: on for walk)")
     add_perturbation_arguments(p)
+
+
+def robot_argument(value: str) -> str:
+    """``--robot``: a built-in description's name or an existing description file (its
+    contents are checked when the robot is loaded)."""
+    try:
+        description_path(value)
+    except wbc.WbcError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return value
 
 
 def add_perturbation_arguments(p: argparse.ArgumentParser) -> None:

@@ -91,6 +91,7 @@ GOOD = (BUILTIN_DIR / "talos.toml").read_text()
     (lambda s: s.replace('srdf = "half_sitting"', 'srdf = "half_sitting"\njoints = { knee = 0.3 }'),
      "posture.joints names no joint of the model: 'knee'"),
     (lambda s: s.replace("sole = [0.21, 0.13]", "sole = [0.21]"), "feet.sole must be a list of 2 numbers"),
+    (lambda s: s.replace("[joints]\n", '[joints]\narms = ["arm_left_9_joint"]\n'), "unknown frame 'arm_left_9_joint'"),
     (lambda s: s + "\n[[[", "not valid TOML"),
 ])
 def test_a_bad_description_is_refused_naming_what_is_wrong(tmp_path, edit, message):

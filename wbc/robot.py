@@ -476,6 +476,8 @@ def _apply_description(robot: Robot, desc) -> None:
     for frame in (desc.pelvis, desc.torso, desc.head, *robot.hands.values()):
         if frame is not None:
             robot.frame_id(frame)
+    for joint in desc.arm_joints or ():
+        robot.joint_velocity_index(joint)  # an unknown joint is refused, with near matches
     robot.sole_clearance = desc.sole_clearance
     robot.description = desc
     robot.extra_collisions = [dict(c) for c in desc.collisions]
