@@ -16,6 +16,7 @@ import sys
 from pathlib import Path
 
 import wbc
+from wbc.robots import builtin_names, description_path
 
 from .perturb import Perturbations
 from .runner import PushSpec, RunConfig, Runner
@@ -23,7 +24,9 @@ from .summary import summary_lines
 
 
 def _common(p: argparse.ArgumentParser, duration: float) -> None:
-    p.add_argument("--robot", default="talos", choices=["talos", "g1"], help="robot model from example-robot-data")
+    p.add_argument("--robot", default="talos", metavar="NAME|FILE.toml", type=robot_argument,
+                   help=f"a robot description: a built-in one ({', '.join(builtin_names())}) or the path of a "
+                        "description file (docs/extending.md, 'Add a robot')")
     p.add_argument("--duration", type=float, default=duration,
                    help="simulated time [s] (default: the behaviour's own length)")
     p.add_argument("--push", action="append", default=[], metavar="LINK:FX,FY,FZ:DURATION:START",
@@ -55,6 +58,16 @@ def _common(p: argparse.ArgumentParser, duration: float) -> None:
                    help="after the run, replay its control steps without the plant and report the controller's "
                         "time back to back (controller_time_replayed_us; default: on for walk)")
     add_perturbation_arguments(p)
+
+
+def robot_argument(value: str) -> str:
+    """``--robot``: a built-in description's name or an existing description file (its
+    contents are checked when the robot is loaded)."""
+    try:
+        description_path(value)
+    except wbc.WbcError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return value
 
 
 def add_perturbation_arguments(p: argparse.ArgumentParser) -> None:

@@ -15,13 +15,23 @@ import pinocchio as pin
 
 import wbc
 from contacts import foot_contact
-from tasks import ComTask, FootMomentTask, FrameOrientationTask, FramePoseTask, MotionTask, PostureTask
+from tasks import AngularMomentumTask, ComTask, FootMomentTask, FrameOrientationTask, FramePoseTask, PostureTask
 
-from .base import LOADED_N, Behaviour, contact_segments
-from .stand import ENERGY_WEIGHT, PELVIS_FRAME, TORSO_FRAME, arm_joints, leg_torso_joints
-from .walk import MIN_ACTIVATION, smoothstep
-
-GRAVITY = 9.81
+from .base import AIRBORNE_N, LOADED_N, Behaviour, contact_segments, flight_intervals
+from .common import (
+    ENERGY_WEIGHT,
+    GRAVITY,
+    SIDES,
+    arm_joints,
+    contact_schedule,
+    leg_torso_joints,
+    measured_normal,
+    pelvis_frame,
+    robot_params,
+    set_pd_gains,
+    smoothstep,
+    torso_frame,
+)
 
 #: Gains and weights of the jumping controller (QP soft tasks).
 JUMP_GAINS = {
@@ -35,59 +45,13 @@ JUMP_GAINS = {
     "angular_momentum": {"kd": 20.0, "weight": 1000.0},
 }
 
-#: Per-robot defaults of the jump's shape [m, s].
-JUMP_DEFAULTS = {
-    "talos": {"squat": 0.08, "takeoff_extension": 0.03, "push_s": 0.30, "land_extension": 0.02},
-    "g1": {"squat": 0.06, "takeoff_extension": 0.015, "push_s": 0.30, "land_extension": 0.015},  # less tuned
-}
+#: The jump's shape a robot's description gives in ``[jump]`` [m, s].
+JUMP_KEYS = ("squat", "takeoff_extension", "push_s", "land_extension")
 
 #: The leg/torso posture's weight is scaled by this in flight.
 FLIGHT_POSTURE_SCALE = 1e-2
 
-#: A sole counts as airborne in the plant when its measured normal force is below this (N).
-AIRBORNE_N = 1.0
-
 PHASES = ("stand", "squat", "push", "flight", "landing", "recover")
-
-
-class AngularMomentumTask(MotionTask):
-    """Centroidal angular momentum damping: k̇ = −K_d k, with k = L / m the angular momentum
-    about the CoM per unit mass (m²/s), so the weights compare with those of accelerations.
-
-    Rows: (A_g q̈ + Ȧ_g q̇)[3:6] / m = −K_d k (A_g the centroidal momentum matrix, Orin &
-    Goswami). With contacts the QP realises it with the contact moments about the CoM and
-    with counter-motions of the limbs; in flight k is conserved and the task is removed.
-    Kept here until it has a home in ``tasks/``."""
-
-    def __init__(self, robot, *, kd=10.0, name: str = "angular_momentum", **kwargs):
-        super().__init__(name, 3, kp=0.0, kd=kd, **kwargs)
-        self._model = robot.model
-        self._data = robot.model.createData()  # its own buffers: robot.data holds the step's drifts
-        self._mass = float(pin.computeTotalMass(robot.model))
-        self._state = None
-
-    def _update(self, robot):
-        if self._state is None or not (np.array_equal(self._state[0], robot.q) and np.array_equal(self._state[1], robot.v)):
-            pin.computeCentroidalMapTimeVariation(self._model, self._data, robot.q, robot.v)
-            m = self._mass  # (computeCentroidalMapTimeVariation leaves data.mass unset)
-            self._J = self._data.Ag[3:] / m
-            self._drift = (self._data.dAg[3:] @ robot.v) / m
-            self._state = (robot.q.copy(), robot.v.copy())
-
-    def error(self, robot):
-        return np.zeros(3)
-
-    def velocity(self, robot):
-        self._update(robot)
-        return self._J @ robot.v
-
-    def jacobian(self, robot):
-        self._update(robot)
-        return self._J
-
-    def drift(self, robot):
-        self._update(robot)
-        return self._drift
 
 
 def quintic(T: float, p0, v0, a0, p1, v1, a1) -> np.ndarray:
@@ -157,7 +121,34 @@ class Jump(Behaviour):
         super().__init__(robot)
         if controller != "qp":
             raise wbc.WbcError("jumping needs the QP controller (no-contact phase, contact transitions, soft tasks)")
-        d = JUMP_DEFAULTS.get(robot.name, JUMP_DEFAULTS["talos"])
+        self._set_shape(robot_params(robot, "jump", required=JUMP_KEYS), height, squat, takeoff_extension, push_s,
+                        land_extension, land_depth)
+        self.settle_s, self.squat_s, self.hold_s = settle_s, squat_s, hold_s
+        self.ramp_out_s, self.ramp_in_s, self.touchdown_n = ramp_out_s, ramp_in_s, touchdown_n
+        self.land_kp, self.soft_s, self.gain_ramp_s = land_kp, soft_s, gain_ramp_s
+        self.land_hold_s = land_hold_s
+        self.recover_s, self.stand_s, self.landing_gain_ratio = recover_s, stand_s, landing_gain_ratio
+        self.landing_speed = landing_speed
+        self.flight_orientation_scale = float(flight_orientation_scale)
+        self.liftoff_s = float(liftoff_s)
+        self.energy_weight = float(energy_weight)
+        self.flight_energy_scale = float(flight_energy_scale)
+        self.mu = mu
+        q0 = robot.q_reference("half_sitting")
+        robot.update(q0, np.zeros(robot.nv))
+        self.z_stand = float(robot.com[2])
+        self._com0 = robot.com.copy()
+        self._com_ref = robot.com.copy()
+        feet = {s: robot.frame_placement(robot.feet[s]).copy() for s in SIDES}
+        self._feet0 = feet
+        self._com0[:2] = 0.5 * (feet["left"].translation[:2] + feet["right"].translation[:2])
+        self.h_stand = {s: self.z_stand - feet[s].translation[2] for s in feet}
+        self._plan_leap()
+        self._build_controller(q0, feet, mu, f_max_mg, solver, angular_momentum)
+        self._reset_state(feet)
+
+    def _set_shape(self, d, height, squat, takeoff_extension, push_s, land_extension, land_depth) -> None:
+        """The jump's shape [m, s]: the arguments given, else the robot description's ``[jump]``."""
         self.squat = d["squat"] if squat is None else float(squat)
         self.height = float(height)
         if takeoff_extension is None:  # leave at least 40 % of the apex to the ballistic rise
@@ -170,67 +161,52 @@ class Jump(Behaviour):
                                "the CoM apex is the take-off height plus the ballistic rise")
         if not (self.squat > 0 and self.push_s > 0):
             raise wbc.WbcError("squat depth and push time must be > 0")
-        self.settle_s, self.squat_s, self.hold_s = settle_s, squat_s, hold_s
-        self.ramp_out_s, self.ramp_in_s, self.touchdown_n = ramp_out_s, ramp_in_s, touchdown_n
-        self.land_kp, self.soft_s, self.gain_ramp_s = land_kp, soft_s, gain_ramp_s
         self.land_depth = self.squat if land_depth is None else float(land_depth)
-        self.land_hold_s = land_hold_s
-        self.recover_s, self.stand_s, self.landing_gain_ratio = recover_s, stand_s, landing_gain_ratio
-        self.landing_speed = landing_speed
-        self.flight_orientation_scale = float(flight_orientation_scale)
-        self.liftoff_s = float(liftoff_s)
-        self.energy_weight = float(energy_weight)
-        self.flight_energy_scale = float(flight_energy_scale)
-        self.mu = mu
 
-        q0 = robot.q_reference("half_sitting")
-        robot.update(q0, np.zeros(robot.nv))
-        self.z_stand = float(robot.com[2])
-        self._com0 = robot.com.copy()
-        self._com_ref = robot.com.copy()
-        feet = {s: robot.frame_placement(robot.feet[s]).copy() for s in ("left", "right")}
-        self._feet0 = feet
-        self._com0[:2] = 0.5 * (feet["left"].translation[:2] + feet["right"].translation[:2])
-        self.h_stand = {s: self.z_stand - feet[s].translation[2] for s in feet}
-
-        # the leap: take-off velocity for the ballistic apex, and the schedule
+    def _plan_leap(self) -> None:
+        """The take-off velocity for the ballistic apex and the clock of the phases."""
         self.v0 = math.sqrt(2 * GRAVITY * (self.height - self.takeoff_extension))
-        self.t_squat = settle_s
-        self.t_push = settle_s + squat_s + hold_s
+        self.t_squat = self.settle_s
+        self.t_push = self.settle_s + self.squat_s + self.hold_s
         self.t_takeoff = self.t_push + self.push_s
-        self._squat_c = quintic(squat_s, 0.0, 0.0, 0.0, -self.squat, 0.0, 0.0)
+        self._squat_c = quintic(self.squat_s, 0.0, 0.0, 0.0, -self.squat, 0.0, 0.0)
         self._push_c = quintic(self.push_s, -self.squat, 0.0, 0.0, self.takeoff_extension, self.v0, -GRAVITY)
         # predicted flight: from take-off to the CoM back at z_s (the soles touch down with the
         # legs in their standing shape)
         self.flight_pred = (self.v0 + math.sqrt(self.v0**2 + 2 * GRAVITY * self.takeoff_extension)) / GRAVITY
-        self.duration = self.t_takeoff + self.flight_pred + 0.3 + land_hold_s + recover_s + stand_s
+        self.duration = self.t_takeoff + self.flight_pred + 0.3 + self.land_hold_s + self.recover_s + self.stand_s
 
-        # contacts and tasks
+    def _build_controller(self, q0, feet, mu, f_max_mg, solver, angular_momentum) -> None:
+        """The soles' contacts, the tasks, the QP, and the soles' ramp-out before take-off."""
+        robot, g = self.robot, JUMP_GAINS
         f_min = 0.02 * robot.mass * GRAVITY
         f_max = f_max_mg * robot.mass * GRAVITY
-        self.contacts = {s: foot_contact(robot, s, mu=mu, f_min=f_min, f_max=f_max) for s in ("left", "right")}
-        g = JUMP_GAINS
+        self.contacts = {s: foot_contact(robot, s, mu=mu, f_min=f_min, f_max=f_max) for s in SIDES}
         self.com = ComTask(self._com0, kp=g["com"]["kp"], weight=g["com"]["weight"])
         self.feet = {s: FramePoseTask(robot.feet[s], feet[s], name=f"{s}_foot_pose", kp=g["feet"]["kp"],
-                                      weight=g["feet"]["weight"]) for s in ("left", "right")}
-        orient = []
-        for key, frames in (("pelvis", PELVIS_FRAME), ("torso", TORSO_FRAME)):
-            frame = frames[robot.name]
-            orient.append(FrameOrientationTask(frame, robot.frame_placement(frame).rotation.copy(), name=key,
-                                               kp=g[key]["kp"], weight=g[key]["weight"]))
-        self.orientation_tasks = orient
+                                      weight=g["feet"]["weight"]) for s in SIDES}
+        self.orientation_tasks = [
+            FrameOrientationTask(frame, robot.frame_placement(frame).rotation.copy(), name=key,
+                                 kp=g[key]["kp"], weight=g[key]["weight"])
+            for key, frame in (("pelvis", pelvis_frame(robot)), ("torso", torso_frame(robot)))]
         self.posture = PostureTask(robot, q0, joints=leg_torso_joints(robot), kp=g["posture"]["kp"],
                                    weight=g["posture"]["weight"])
         self.arms = PostureTask(robot, q0, joints=arm_joints(robot), name="arms", kp=g["arms"]["kp"], weight=g["arms"]["weight"])
         self.moments = FootMomentTask(self.contacts["left"], self.contacts["right"], weight=g["foot_moments"]["weight"])
         # the moment task drops by itself while a sole is out of the controller (Controller._active_tasks)
         self.momentum = AngularMomentumTask(robot, kd=g["angular_momentum"]["kd"], weight=g["angular_momentum"]["weight"])
-        tasks = [self.com, *orient, self.posture, self.arms, self.moments]
+        tasks = [self.com, *self.orientation_tasks, self.posture, self.arms, self.moments]
         if angular_momentum:
             tasks.append(self.momentum)
         self.controller = wbc.QPController(robot, [self.contacts["left"], self.contacts["right"]], tasks, solver=solver,
-                                           energy_weight=energy_weight)
+                                           energy_weight=self.energy_weight)
+        # §IV: both soles' bounds ramp to zero over the last ramp_out_s of the push; at the
+        # take-off the contacts go and the feet's pose tasks come
+        self.schedule = contact_schedule()
+        self._transition = {s: self.schedule.ramp_out(self.contacts[s], self.t_takeoff - self.ramp_out_s, self.ramp_out_s,
+                                                      then_add=(self.feet[s],)) for s in SIDES}
 
+    def _reset_state(self, feet) -> None:
         self.phase = "stand"
         self.foot_state = {"left": "stance", "right": "stance"}  # stance / ramp_out / air / ramp_in
         self._airborne_seen = {"left": False, "right": False}
@@ -248,10 +224,6 @@ class Jump(Behaviour):
         self._meas_n = {"left": 0.0, "right": 0.0}
 
     # ------------------------------------------------------------------ helpers
-    def _measured_normal(self, plant, side) -> float:
-        frame = self.robot.feet[side]
-        return float(plant.contact_wrench(frame, self.robot.frame_placement(frame))[2])
-
     def _set_landing_gains(self, s: float) -> None:
         """Gains of the CoM and trunk-orientation tasks from the landing's (s = 0: CoM kp =
         ``land_kp``, the orientations scaled by the same ratio) to the standing ones (s = 1);
@@ -261,8 +233,7 @@ class Jump(Behaviour):
         ratio = r0 + s * (1.0 - r0)
         for task, key in ((self.com, "com"), *((t, t.name) for t in self.orientation_tasks)):
             kp = JUMP_GAINS[key]["kp"] * ratio
-            task.kp[:] = kp
-            task.kd[:] = 2.0 * math.sqrt(kp)
+            set_pd_gains(task, kp)
 
     def planned_com_height(self, t: float) -> tuple[float, float, float]:
         """(z, ż, z̈) of the designed CoM height up to take-off (standing, squat, push)."""
@@ -279,9 +250,10 @@ class Jump(Behaviour):
     def update(self, t, q, v, plant) -> None:
         robot = self.robot
         robot.update(q, v)
-        for s in ("left", "right"):
-            self._meas_n[s] = self._measured_normal(plant, s)
+        for s in SIDES:
+            self._meas_n[s] = measured_normal(plant, robot, robot.feet[s])
             self._plant_touch[s] = float(plant.links_in_contact(robot.feet[s]))
+        self._run_schedule(t)
         if self.phase in ("stand", "squat", "push"):
             self._before_takeoff(t)
         if self.phase == "flight" or any(st == "air" for st in self.foot_state.values()):
@@ -301,23 +273,30 @@ class Jump(Behaviour):
         ref[2] = z
         self._com_ref = ref
         self.com.set_target(ref, np.array([0.0, 0.0, vz]), np.array([0.0, 0.0, az]))
-        if self.phase == "push":
-            left = self.t_takeoff - t
-            if left < self.ramp_out_s:
-                for s in ("left", "right"):
-                    self.contacts[s].activation = max(MIN_ACTIVATION, smoothstep(left / self.ramp_out_s))
-                    self.foot_state[s] = "ramp_out"
-            if t + 0.5 * self.controller_dt >= self.t_takeoff:
-                self._take_off(t)
+        if self.phase == "push" and all(self.foot_state[s] == "air" for s in SIDES):
+            self._take_off(t)
+
+    def _run_schedule(self, t) -> None:
+        """The contact transitions at ``t`` (ramps end on the control step nearest their end)
+        and each sole's state from them: ramping out, in the air, ramping in, in stance."""
+        self.schedule.time_tolerance = 0.5 * self.controller_dt
+        self.schedule.update(self.controller, t)
+        for s in SIDES:
+            tr = self._transition[s]
+            if tr is None or tr.state == "pending":
+                continue
+            if tr.state == "running":
+                self.foot_state[s] = "ramp_out" if tr.kind == "out" else "ramp_in"
+                continue
+            self._transition[s] = None
+            self.foot_state[s] = "air" if tr.kind == "out" else "stance"
 
     def _take_off(self, t) -> None:
+        """Both soles are off (the schedule removed their contacts and added the feet's pose
+        tasks): the CoM task goes, the trunk's weights and η change for the flight."""
         robot, ctrl = self.robot, self.controller
-        for s in ("left", "right"):
-            ctrl.remove_contact(self.contacts[s])
-            self.contacts[s].activation = 0.0
-            self.foot_state[s] = "air"
+        for s in SIDES:
             self._airborne_seen[s] = False
-            ctrl.add_task(self.feet[s])
         ctrl.remove_task(self.com)
         # the trunk's world orientation is controllable in flight only through counter-motions
         # of the limbs (the angular momentum is conserved): with a large take-off momentum,
@@ -346,57 +325,25 @@ class Jump(Behaviour):
         return s["com"] + s["vcom"] * dt + 0.5 * g * dt * dt, s["vcom"] + g * dt
 
     def _flight(self, t) -> None:
-        """Feet to the expected landing pose: flat, above their take-off footprints, at
-        h(t) below the measured (ballistic) CoM, with h = h_stand + land_extension until the
-        last T_a before the predicted touch-down, then retracting to h_stand by
-        h = h_stand + e (1 − s²) so that the sole meets the ground at ``landing_speed``
-        instead of the CoM's speed (T_a = 2e / (|ż_td| − landing_speed))."""
+        """Feet to the expected landing pose (:meth:`_sole_height`), their gains lowered over the
+        approach (§IV), and the touch-downs the plant reports."""
         robot = self.robot
         com = robot.com
         vcom = robot.Jcom @ robot.v
         self._com_ref = self._ballistic(t)[0]
         since = t - self.takeoff_time
         late = since > 2.0 * self.flight_pred + 0.1
-        for side in ("left", "right"):
+        for side in SIDES:
             if self.foot_state[side] != "air":
                 continue
             task = self.feet[side]
             M0 = self._feet0[side]
-            z_ground = M0.translation[2]
-            h_stand, e = self.h_stand[side], self.land_extension
-            # ballistic time to the touch-down (CoM at z_ground + h_stand) and speed there
-            dz = com[2] - (z_ground + h_stand)
-            tau = (vcom[2] + math.sqrt(max(vcom[2] ** 2 + 2 * GRAVITY * dz, 0.0))) / GRAVITY if dz > 0 else 0.0
-            v_td = abs(vcom[2] - GRAVITY * tau)
-            T_a = min(max(2 * e / max(v_td - self.landing_speed, 0.1), 0.02), 0.1)
-            sa = min(max(1.0 - tau / T_a, 0.0), 1.0) if e > 0 else 1.0
-            h = h_stand + e * (1.0 - sa * sa)
-            hd = -2.0 * e * sa / T_a if e > 0 and sa > 0 else 0.0
-            hdd = -2.0 * e / T_a**2 if e > 0 and sa > 0 else 0.0
+            z, vz, az, tau, T_a = self._sole_height(side, com, vcom, since, late)
             pos = M0.translation.copy()
-            if tau > 0 and not late:
-                zr, vr, ar = com[2] - h, vcom[2] - hd, -GRAVITY - hdd
-                # lift-off: blend from the sole at rest on the ground into the body-relative
-                # reference over liftoff_s, instead of asking the resting sole for the CoM's
-                # speed at once (a torque burst that the trunk and arms would have to react)
-                x = min(since / self.liftoff_s, 1.0) if self.liftoff_s > 0 else 1.0
-                w, wd, wdd = 3 * x**2 - 2 * x**3, (6 * x - 6 * x**2) / self.liftoff_s, (6 - 12 * x) / self.liftoff_s**2
-                if x >= 1.0:
-                    wd = wdd = 0.0
-                dzr = zr - z_ground
-                pos[2] = z_ground + w * dzr
-                vz = wd * dzr + w * vr
-                az = wdd * dzr + 2 * wd * vr + w * ar
-                self._descend[side] = pos[2]
-            else:  # past the predicted touch-down: keep descending slowly until the plant reports it
-                self._descend[side] -= self.landing_speed * self.controller_dt
-                pos[2] = max(self._descend[side], z_ground - 0.03)
-                vz, az = -self.landing_speed, 0.0
+            pos[2] = z
             # compliant approach (§IV): the feet's gains drop over the approach
             ratio = 1.0 - (1.0 - self.landing_gain_ratio) * smoothstep(1.0 - tau / (2.0 * T_a))
-            kp = JUMP_GAINS["feet"]["kp"] * ratio
-            task.kp[:] = kp
-            task.kd[:] = 2.0 * math.sqrt(kp)
+            set_pd_gains(task, JUMP_GAINS["feet"]["kp"] * ratio)
             task.set_target(pin.SE3(M0.rotation, pos), np.array([0.0, 0.0, vz, 0.0, 0.0, 0.0]),
                             np.array([0.0, 0.0, az, 0.0, 0.0, 0.0]))
             self._foot_ref_z[side] = pos[2]
@@ -409,12 +356,45 @@ class Jump(Behaviour):
                 # the clock ran out long ago: the sole must be on the ground; let it press
                 self._touch_down(t, side, late=True)
 
+    def _sole_height(self, side, com, vcom, since, late):
+        """(z, ż, z̈) of a sole in flight, with the ballistic time to touch-down τ and the
+        approach time T_a: flat above its take-off footprint, at h(t) below the measured
+        (ballistic) CoM, with h = h_stand + land_extension until the last T_a before the
+        predicted touch-down, then retracting to h_stand by h = h_stand + e (1 − s²) so that the
+        sole meets the ground at ``landing_speed`` instead of the CoM's speed
+        (T_a = 2e / (|ż_td| − landing_speed)); past the predicted touch-down it descends slowly."""
+        z_ground = self._feet0[side].translation[2]
+        h_stand, e = self.h_stand[side], self.land_extension
+        # ballistic time to the touch-down (CoM at z_ground + h_stand) and speed there
+        dz = com[2] - (z_ground + h_stand)
+        tau = (vcom[2] + math.sqrt(max(vcom[2] ** 2 + 2 * GRAVITY * dz, 0.0))) / GRAVITY if dz > 0 else 0.0
+        v_td = abs(vcom[2] - GRAVITY * tau)
+        T_a = min(max(2 * e / max(v_td - self.landing_speed, 0.1), 0.02), 0.1)
+        sa = min(max(1.0 - tau / T_a, 0.0), 1.0) if e > 0 else 1.0
+        h = h_stand + e * (1.0 - sa * sa)
+        hd = -2.0 * e * sa / T_a if e > 0 and sa > 0 else 0.0
+        hdd = -2.0 * e / T_a**2 if e > 0 and sa > 0 else 0.0
+        if not (tau > 0 and not late):  # past the predicted touch-down: descend until the plant reports it
+            self._descend[side] -= self.landing_speed * self.controller_dt
+            return max(self._descend[side], z_ground - 0.03), -self.landing_speed, 0.0, tau, T_a
+        zr, vr, ar = com[2] - h, vcom[2] - hd, -GRAVITY - hdd
+        # lift-off: blend from the sole at rest on the ground into the body-relative reference
+        # over liftoff_s, instead of asking the resting sole for the CoM's speed at once (a
+        # torque burst that the trunk and arms would have to react)
+        x = min(since / self.liftoff_s, 1.0) if self.liftoff_s > 0 else 1.0
+        w, wd, wdd = 3 * x**2 - 2 * x**3, (6 * x - 6 * x**2) / self.liftoff_s, (6 - 12 * x) / self.liftoff_s**2
+        if x >= 1.0:
+            wd = wdd = 0.0
+        dzr = zr - z_ground
+        z = z_ground + w * dzr
+        self._descend[side] = z
+        return z, wd * dzr + w * vr, wdd * dzr + 2 * wd * vr + w * ar, tau, T_a
+
     def _touch_down(self, t, side, late=False) -> None:
         robot, ctrl = self.robot, self.controller
-        ctrl.remove_task(self.feet[side])
-        c = self.contacts[side]
-        c.activation = MIN_ACTIVATION
-        ctrl.add_contact(c)
+        # the schedule adds the contact now, at the floor activation, and removes the foot's task
+        self._transition[side] = self.schedule.ramp_in(self.contacts[side], t, self.ramp_in_s, then_remove=(self.feet[side],))
+        self.schedule.update(ctrl, t)
         self.foot_state[side] = "ramp_in"
         self._touchdown_t[side] = t
         M = robot.frame_placement(robot.feet[side])
@@ -462,12 +442,6 @@ class Jump(Behaviour):
         self.com.set_target(ref, np.array([0.0, 0.0, vz]), np.array([0.0, 0.0, az]))
 
     def _after_landing(self, t) -> None:
-        for s in ("left", "right"):
-            if self.foot_state[s] == "ramp_in":
-                c = self.contacts[s]
-                c.activation = max(MIN_ACTIVATION, smoothstep((t - self._touchdown_t[s]) / self.ramp_in_s))
-                if c.activation >= 1.0:
-                    self.foot_state[s] = "stance"
         since = t - self.first_touchdown
         self._set_landing_gains(smoothstep((since - self.soft_s) / self.gain_ramp_s))
         self._com_land_ref(t)
@@ -494,14 +468,6 @@ class Jump(Behaviour):
         plot_jump(self, log, out)
 
 
-def flight_intervals(log, threshold: float = AIRBORNE_N) -> list[tuple[int, int]]:
-    """[start, end) index ranges where both soles carry less than ``threshold`` newtons in the
-    plant (measured contact forces)."""
-    n_l = -log["left_foot/f_meas"][:, 2]
-    n_r = -log["right_foot/f_meas"][:, 2]
-    return contact_segments((n_l < threshold) & (n_r < threshold))
-
-
 def jump_metrics(beh, log, *, fell: bool) -> dict:
     """Jump metrics, all measured in the plant: ``flight_time_s`` (longest interval with both
     soles under 1 N), ``flight_time_no_contact_points_s`` (longest interval with no contact
@@ -514,23 +480,55 @@ def jump_metrics(beh, log, *, fell: bool) -> dict:
     when) and ``push_torque_ratio`` (the six most loaded joints during the push-off)."""
     t = log["t"]
     dt = float(t[1] - t[0]) if len(t) > 1 else 1e-3
+    i0 = int(np.searchsorted(t, min(beh.t_squat, t[-1])))
+    z_stand = float(np.mean(log["com"][max(0, i0 - 50): i0 + 1, 2]))
+    td = beh.touchdowns
+    first = min((x["t"] for x in td), default=None)
+    flight = _flight_metrics(log, dt, i0, z_stand)
+    landing = _landing_metrics(beh, log, dt, z_stand, fell)
+    tilt = _base_tilt_deg(log["q"])
+    return {
+        **flight,
+        "flight_time_predicted_s": float(beh.flight_pred),
+        "apex_height_planned_m": float(beh.height),
+        "takeoff_velocity_planned_mps": float(beh.v0),
+        "takeoff_velocity_mps": float(beh.takeoff_state["vcom"][2]) if beh.takeoff_state else None,
+        "takeoff_time_s": beh.takeoff_time,
+        **landing,
+        "touchdowns": td,
+        "max_base_tilt_deg": float(tilt.max()),
+        "base_tilt_at_touchdown_deg": float(tilt[int(np.searchsorted(t, first))]) if first is not None else None,
+        **_torque_metrics(beh, log),
+        "jump": {"height": beh.height, "squat": beh.squat, "takeoff_extension": beh.takeoff_extension,
+                 "push_s": beh.push_s, "land_extension": beh.land_extension, "land_kp": beh.land_kp,
+                 "ramp_in_s": beh.ramp_in_s},
+    }
+
+
+def _flight_metrics(log, dt, i0, z_stand) -> dict:
+    """The flight (both soles under 1 N; no contact point at all), the apex and the clearance."""
+    t = log["t"]
     segs = flight_intervals(log)
     longest = max(segs, key=lambda ab: ab[1] - ab[0], default=None)
-    flight = (longest[1] - longest[0]) * dt if longest else 0.0
     if "plant/left_touch" in log:
         free = (log["plant/left_touch"] < 0.5) & (log["plant/right_touch"] < 0.5)
-        segs_p = contact_segments(free)
-        flight_p = max(((b - a) * dt for a, b in segs_p), default=0.0)
+        flight_p = max(((b - a) * dt for a, b in contact_segments(free)), default=0.0)
     else:
         flight_p = None
-    com = log["com"]
-    i0 = int(np.searchsorted(t, min(beh.t_squat, t[-1])))
-    z_stand = float(np.mean(com[max(0, i0 - 50): i0 + 1, 2]))
-    apex = float(np.max(com[:, 2]) - z_stand)
     feet_z = np.minimum(log["left_foot/pos"][:, 2], log["right_foot/pos"][:, 2])
-    clearance = float(np.max(feet_z) - np.min(feet_z[: max(i0, 1)]))
+    return {
+        "flight_time_s": float((longest[1] - longest[0]) * dt if longest else 0.0),
+        "flight_start_s": float(t[longest[0]]) if longest else None,
+        "flight_time_no_contact_points_s": flight_p,
+        "apex_height_m": float(np.max(log["com"][:, 2]) - z_stand),
+        "foot_clearance_m": float(np.max(feet_z) - np.min(feet_z[: max(i0, 1)])),
+    }
+
+
+def _landing_metrics(beh, log, dt, z_stand, fell) -> dict:
+    """Landed or not, the slip after the last touch-down, the peak force and the rebounds."""
+    t, com, td = log["t"], log["com"], beh.touchdowns
     # after landing: from 20 ms after the last touch-down to the end
-    td = beh.touchdowns
     landed_at = max((x["t"] for x in td), default=None) if len(td) >= 2 else None
     slip = None
     landed = False
@@ -538,13 +536,13 @@ def jump_metrics(beh, log, *, fell: bool) -> dict:
         j = int(np.searchsorted(t, landed_at + 0.02))
         if j < len(t) - 1:
             slip = 0.0
-            for side in ("left", "right"):
+            for side in SIDES:
                 p = log[f"{side}_foot/pos"][j:, :2]
                 slip = max(slip, float(np.max(np.linalg.norm(p - p[0], axis=1))))
         vcom = np.gradient(com[:, 2], dt) if len(t) > 2 else np.zeros(len(t))
         end = slice(max(0, len(t) - 100), len(t))
-        loaded = all(np.all(-log[f"{s}_foot/f_meas"][end, 2] > LOADED_N) for s in ("left", "right"))
-        active = all(np.all(log[f"{s}_foot/activation"][end] >= 0.999) for s in ("left", "right"))
+        loaded = all(np.all(-log[f"{s}_foot/f_meas"][end, 2] > LOADED_N) for s in SIDES)
+        active = all(np.all(log[f"{s}_foot/activation"][end] >= 0.999) for s in SIDES)
         landed = bool(not fell and loaded and active and np.all(np.abs(vcom[end]) < 0.05)
                       and abs(com[-1, 2] - z_stand) < 0.02)
     # the landing: peak measured force and rebounds (a sole unloaded again after its touch-down)
@@ -560,46 +558,30 @@ def jump_metrics(beh, log, *, fell: bool) -> dict:
             segs_r = contact_segments(n < AIRBORNE_N)
             rebounds += len(segs_r)
             rebound_s = max(rebound_s, max(((b - a) * dt for a, b in segs_r), default=0.0))
-    # the base's tilt from the vertical (the trunk spins in flight if the take-off momentum is large)
-    qw = log["q"][:, 3:7]
+    return {"landed": landed, "landed_at_s": landed_at, "max_foot_slip_m": slip,
+            "landing_offset_m": max((x["offset_m"] for x in td), default=None),
+            "landing_peak_force_n": peak, "landing_rebounds": rebounds, "longest_rebound_s": rebound_s}
+
+
+def _base_tilt_deg(q) -> np.ndarray:
+    """The base's tilt from the vertical [deg] (the trunk spins in flight if the take-off
+    momentum is large)."""
+    qw = q[:, 3:7]
     qw = qw / np.linalg.norm(qw, axis=1, keepdims=True)
     zz = 1.0 - 2.0 * (qw[:, 0] ** 2 + qw[:, 1] ** 2)  # R[2, 2]
-    tilt = np.degrees(np.arccos(np.clip(zz, -1.0, 1.0)))
-    tau = log["tau"]
-    lim = beh.robot.torque_limits
-    ratio = np.abs(tau) / lim
+    return np.degrees(np.arccos(np.clip(zz, -1.0, 1.0)))
+
+
+def _torque_metrics(beh, log) -> dict:
+    """|τ|/τ_max: the largest (joint, time) and the six most loaded joints of the push-off."""
+    t = log["t"]
+    ratio = np.abs(log["tau"]) / beh.robot.torque_limits
     k, j = np.unravel_index(int(np.argmax(ratio)), ratio.shape)
-    # ratios during the push-off only
     push = (t >= beh.t_push) & (t < beh.t_takeoff)
     per_joint_push = {}
     if push.any():
         rp = ratio[push].max(axis=0)
         for idx in np.argsort(rp)[::-1][:6]:
             per_joint_push[beh.robot.actuated_joint_names[idx]] = float(rp[idx])
-    return {
-        "flight_time_s": float(flight),
-        "flight_start_s": float(t[longest[0]]) if longest else None,
-        "flight_time_no_contact_points_s": flight_p,
-        "flight_time_predicted_s": float(beh.flight_pred),
-        "apex_height_m": apex,
-        "apex_height_planned_m": float(beh.height),
-        "takeoff_velocity_planned_mps": float(beh.v0),
-        "takeoff_velocity_mps": float(beh.takeoff_state["vcom"][2]) if beh.takeoff_state else None,
-        "takeoff_time_s": beh.takeoff_time,
-        "foot_clearance_m": clearance,
-        "landed": landed,
-        "landed_at_s": landed_at,
-        "max_foot_slip_m": slip,
-        "landing_offset_m": max((x["offset_m"] for x in td), default=None),
-        "landing_peak_force_n": peak,
-        "landing_rebounds": rebounds,
-        "longest_rebound_s": rebound_s,
-        "touchdowns": td,
-        "max_base_tilt_deg": float(tilt.max()),
-        "base_tilt_at_touchdown_deg": float(tilt[int(np.searchsorted(t, first))]) if first is not None else None,
-        "max_torque_ratio": {"ratio": float(ratio[k, j]), "joint": beh.robot.actuated_joint_names[j], "t": float(t[k])},
-        "push_torque_ratio": per_joint_push,
-        "jump": {"height": beh.height, "squat": beh.squat, "takeoff_extension": beh.takeoff_extension,
-                 "push_s": beh.push_s, "land_extension": beh.land_extension, "land_kp": beh.land_kp,
-                 "ramp_in_s": beh.ramp_in_s},
-    }
+    return {"max_torque_ratio": {"ratio": float(ratio[k, j]), "joint": beh.robot.actuated_joint_names[j], "t": float(t[k])},
+            "push_torque_ratio": per_joint_push}

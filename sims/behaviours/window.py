@@ -15,36 +15,22 @@ import numpy as np
 import pinocchio as pin
 
 import wbc
-from contacts import Contact
-from tasks import ContactForceTask, FrameOrientationTask, FramePositionTask, MotionTask, PostureTask
+from contacts import NormalContact
+from tasks import AxisTask, ContactForceTask, FrameOrientationTask, FramePositionTask, PlanarPositionTask, PostureTask
+from wbc.ik import AxisTarget, FrameTarget, solve_ik
 from wbc.robot import WORLD_ALIGNED
 
 from ..gait import min_jerk
-from .walk import MIN_ACTIVATION, Walk, smoothstep
+from .base import Behaviour
+from .common import SIDES, arm_joints, contact_schedule, robot_params, set_pd_gains, smoothstep
+from .stepping import GaitView, Stepping, add_gait_arguments, gait_kwargs
 
-#: Per-robot geometry of the cleaning task (lengths in m).
-WINDOW_DEFAULTS = {
-    "talos": {
-        "tip_offset": 0.152,  # fingertips' end below gripper_<side>_base_link (collision meshes)
-        # the wiping sponge held between the open fingertips (which are 9.2 cm apart, their
-        # ends 0.152 m below the gripper frame): a ball of this radius centred on the gripper's
-        # axis at this depth, reaching 2.85 cm beyond the fingertips
-        "sponge_radius": 0.045,
-        "sponge_centre": 0.135,
-        "window_distance": 0.68,  # glass plane from the feet midpoint, sideways
-        "hand_ahead": 0.0,  # wiping centre ahead of the feet midpoint
-        "hand_height": 1.10,  # wiping centre above the ground
-        "torso_joint": "torso_1_joint",  # chest yaw, turned toward the window (IK variable)
-        "max_torso_yaw": 0.6,  # rad
-        # IK seed (right side): torso yaw, arm_right_1..7 (chest turned 35° to the window,
-        # elbow bent ~95°, forearm forward-outward, wrist bent toward the glass)
-        "seed": (-0.61, -0.18, -0.34, 0.27, -1.69, -0.73, -1.04, -0.35),
-        # mirror signs of the seed for the left side (yaw/roll joints flip, pitch joints keep)
-        "mirror": (-1, -1, -1, -1, 1, -1, -1, 1),
-    },
-}
+#: The cleaning task's geometry a robot's description gives in ``[window]`` (lengths in m;
+#: the IK seed of the right arm with the torso yaw first, and its mirror signs for the left).
+WINDOW_KEYS = ("tip_offset", "sponge_radius", "sponge_centre", "window_distance", "hand_ahead", "hand_height",
+               "torso_joint", "max_torso_yaw", "seed", "mirror")
 
-#: Gains and weights of the cleaning hand (QP soft tasks; Walk's own tasks are unchanged).
+#: Gains and weights of the cleaning hand (QP soft tasks; the walk's own tasks are unchanged).
 WINDOW_GAINS = {
     "reach": {"kp": 100.0, "weight": 1.0},  # arm joint trajectory to the pre-contact posture
     "approach": {"kp": 30.0, "weight": 10.0},  # §IV compliant approach: very low position gain
@@ -65,259 +51,52 @@ SLIP_EPS = 0.005
 LOADED = 5.0
 
 
-# ============================================================================ contact
-class NormalContact(Contact):
-    """A 1-D unilateral contact: only the normal motion of a point is constrained, optionally
-    with the kinetic (Coulomb) friction of the sliding point in its force.
-
-    The frame's origin may slide freely in the contact plane; along the fixed world direction
-    ``normal`` (the environment's outward normal, pointing into the robot) its acceleration is
-    constrained, ``nᵀ(J_p q̈ + J̇_p q̇) = −damping · nᵀ ṗ`` (``damping`` = 0: the rigid contact of
-    the paper; > 0 damps a residual normal velocity). One force component ``Fz`` = nᵀ f, the
-    force of the robot on the environment along n (pushing: Fz < 0), with the conditions
-    ``a f_min ≤ −Fz ≤ a f_max`` (``a`` the §IV activation).
-
-    ``friction`` = 0: no friction, tangential forces are outside the model. ``friction`` = μ > 0:
-    a *sliding* contact. The glass then pushes on the robot with −Fz n and rubs it with the
-    kinetic friction μ Fz ŝ against the sliding velocity of the touching point (ŝ its in-plane
-    velocity over max(|v|, ``slip_eps``): Coulomb's law, regularised at rest), so the force of
-    the robot on the environment is f = Fz (n − μ ŝ), applied at the touching point, ``offset``
-    along −n from the frame's origin (a ball's centre: its radius). In eq. (2) the force enters
-    through J_fᵀ Fz, J_f = nᵀ J_p − μ ŝᵀ J_t (J_t the touching point's Jacobian); the contact's
-    one row must both carry the force and state the constraint, so the row is J_f and its drift
-    is chosen so that J_f q̈ + drift = 0 is the normal constraint when the touching point's
-    tangential acceleration is ``expected_acceleration`` (world; the behaviour sets its path's),
-    nᵀ p̈ = μ ŝᵀ(p̈_t − expected) instead of 0: small, and 0 along a path at constant speed.
-    The friction is then in the controller's model instead of a disturbance for the feedback
-    of the other tasks to reject (through the arm's dynamics, the wrist's above all).
-    """
-
-    rows = (2,)
-    component_names = ("Fz",)
-    kind = "normal"
-
-    def __init__(self, frame: str, normal, *, f_min: float = 1.0, f_max: float = 200.0, damping: float = 0.0,
-                 friction: float = 0.0, offset: float = 0.0, slip_eps: float = 0.01, **kwargs):
-        n = np.asarray(normal, dtype=float).reshape(3)
-        if not np.linalg.norm(n) > 0:
-            raise wbc.WbcError(f"{frame}: the contact normal must be a non-zero 3-vector, got {normal}")
-        if not (friction >= 0 and math.isfinite(friction)) or not slip_eps > 0:
-            raise wbc.WbcError(f"{frame}: friction must be ≥ 0 and slip_eps > 0, got {friction}, {slip_eps}")
-        kwargs.setdefault("mu", 1.0)
-        super().__init__(frame, f_min=f_min, f_max=f_max, **kwargs)
-        self.normal = tuple(float(x) for x in n / np.linalg.norm(n))  # a tuple: the QP caches blocks by value
-        self.damping = float(damping)
-        self.friction = float(friction)
-        self.offset = float(offset)
-        self.slip_eps = float(slip_eps)
-        self.expected_acceleration = np.zeros(3)
-        self.qdd_estimate = None
-        self.slip_velocity = None
-
-    def slip_direction(self, robot) -> np.ndarray:
-        """ŝ: the sliding velocity over max(|v|, slip_eps) (|ŝ| ≤ 1); the velocity is
-        ``slip_velocity`` if set (the commanded one: see :class:`Window`), else the touching
-        point's, from the state."""
-        n = np.asarray(self.normal)
-        if self.slip_velocity is not None:
-            v = np.array(self.slip_velocity, dtype=float)
-        else:
-            V = robot.frame_velocity(self.frame_id(robot), WORLD_ALIGNED)
-            v = V[:3] + np.cross(V[3:], -self.offset * n)
-        v -= (n @ v) * n
-        return v / max(float(np.linalg.norm(v)), self.slip_eps)
-
-    def jacobian(self, robot) -> np.ndarray:
-        J = robot.frame_jacobian(self.frame_id(robot), WORLD_ALIGNED)
-        n = np.asarray(self.normal)
-        row = n @ J[:3]
-        if self.friction:
-            s = self.slip_direction(robot)
-            # the touching point o = −offset n from the origin: v_t = v + ω × o, so
-            # ŝᵀ J_t = ŝᵀ J_p + (o × ŝ)ᵀ J_ω
-            row = row - self.friction * (s @ J[:3] + np.cross(-self.offset * n, s) @ J[3:])
-        return row[None, :]
-
-    def drift(self, robot) -> np.ndarray:
-        n = np.asarray(self.normal)
-        fid = self.frame_id(robot)
-        d = robot.frame_drift(fid, WORLD_ALIGNED)[:3]
-        a = n @ d
-        if self.damping:
-            a += self.damping * float(n @ robot.frame_velocity(fid, WORLD_ALIGNED)[:3])
-        if self.friction:
-            s = self.slip_direction(robot)
-            if self.qdd_estimate is not None:  # ŝᵀ J_t q̈ as the controller's last q̈ makes it
-                J = robot.frame_jacobian(fid, WORLD_ALIGNED)
-                o = -self.offset * n
-                a += self.friction * float((s @ J[:3] + np.cross(o, s) @ J[3:]) @ self.qdd_estimate)
-            else:
-                a += self.friction * float(s @ (self.expected_acceleration - d))
-        return np.array([a])
-
-    def friction_force(self, robot, Fz: float) -> np.ndarray:
-        """The modelled friction part of f (robot on environment, world): −μ Fz ŝ."""
-        if not self.friction:
-            return np.zeros(3)
-        return -self.friction * float(Fz) * self.slip_direction(robot)
-
-    def inequalities(self):
-        fmin, fmax = self.normal_bounds()
-        rows, rhs = [[1.0], [-1.0]], [-fmin, fmax]  # Fz ≤ −a f_min, −Fz ≤ a f_max
-        if not math.isfinite(fmax):
-            rows, rhs = rows[:1], rhs[:1]
-        return np.array(rows), np.array(rhs)
-
-    def margins(self, f) -> dict[str, float]:
-        """``normal`` (n − a f_min) and ``normal_max`` (a f_max − n), n = −Fz."""
-        f = np.asarray(f, dtype=float).reshape(-1)
-        n = -float(f[0])
-        fmin, fmax = self.normal_bounds()
-        return {"normal": n - fmin, "normal_max": fmax - n}
-
-    def __repr__(self):
-        fr = f", friction={self.friction:g}" if self.friction else ""
-        return f"NormalContact({self.frame!r}, normal={self.normal}{fr})"
-
-
-# ============================================================================ task
-class PlanarPositionTask(MotionTask):
-    """Position of a frame's origin along chosen world directions (the rows of ``axes``,
-    orthonormal, m × 3): x = P p, with P = ``axes``, J = P J_p (LOCAL_WORLD_ALIGNED).
-    Here the two tangent directions of the window: the motion half of hybrid control."""
-
-    def __init__(self, frame: str, axes, *, name: str | None = None, **kwargs):
-        P = np.atleast_2d(np.asarray(axes, dtype=float))
-        if P.shape[1] != 3:
-            raise wbc.WbcError(f"axes must be m x 3, got shape {P.shape}")
-        super().__init__(name or f"{frame}_planar", P.shape[0], **kwargs)
-        self.frame = frame
-        self.P = P
-        self.target = None  # a world point (3,)
-        self._fid = None
-
-    def bind(self, robot):
-        self._fid = robot.frame_id(self.frame)
-        return self
-
-    def _frame(self, robot):
-        if self._fid is None:
-            self.bind(robot)
-        return self._fid
-
-    def set_target(self, point, velocity=None, acceleration=None) -> None:
-        """World point (3,), velocity and acceleration (3,): only their in-plane parts count."""
-        self.target = np.asarray(point, dtype=float).reshape(3).copy()
-        self.set_velocity_reference(None if velocity is None else self.P @ np.asarray(velocity, float),
-                                    None if acceleration is None else self.P @ np.asarray(acceleration, float))
-
-    def error(self, robot):
-        p = robot.frame_placement(self._frame(robot)).translation
-        if self.target is None:
-            self.target = p.copy()
-        return self.P @ (self.target - p)
-
-    def jacobian(self, robot):
-        return self.P @ robot.frame_jacobian(self._frame(robot), WORLD_ALIGNED)[:3]
-
-    def drift(self, robot):
-        return self.P @ robot.frame_drift(self._frame(robot), WORLD_ALIGNED)[:3]
-
-    def __repr__(self):
-        return f"PlanarPositionTask({self.frame!r}, dim={self.dim}, kp={self.kp[0]:g}, weight={self.weight:g})"
-
-
-class AxisTask(MotionTask):
-    """Direction of a frame's z axis: it along the world unit vector ``axis`` (2 rows, the
-    rotation's components on the rows of ``tangents``, an orthonormal 2 × 3 basis of the plane
-    ⟂ ``axis``); the rotation about ``axis`` stays free. Error z × axis (the rotation vector
-    taking z to ``axis``, exact in direction, sin of the angle in size), J = P J_ω.
-    Here: the hand's axis square to the glass, its spin about the normal left to the arm (a
-    ball touches the glass the same whatever the spin)."""
-
-    def __init__(self, frame: str, axis, tangents, *, name: str | None = None, **kwargs):
-        P = np.atleast_2d(np.asarray(tangents, dtype=float))
-        super().__init__(name or f"{frame}_axis", P.shape[0], **kwargs)
-        self.frame = frame
-        self.axis = np.asarray(axis, dtype=float).reshape(3) / np.linalg.norm(axis)
-        self.P = P
-        self._fid = None
-
-    def _frame(self, robot):
-        if self._fid is None:
-            self._fid = robot.frame_id(self.frame)
-        return self._fid
-
-    def error(self, robot):
-        z = robot.frame_placement(self._frame(robot)).rotation[:, 2]
-        return self.P @ np.cross(z, self.axis)
-
-    def jacobian(self, robot):
-        return self.P @ robot.frame_jacobian(self._frame(robot), WORLD_ALIGNED)[3:]
-
-    def drift(self, robot):
-        return self.P @ robot.frame_drift(self._frame(robot), WORLD_ALIGNED)[3:]
-
-    def __repr__(self):
-        return f"AxisTask({self.frame!r}, axis={self.axis.tolist()}, kp={self.kp[0]:g}, weight={self.weight:g})"
-
-
 # ============================================================================ IK
 def arm_ik(robot, q_ref, joints, frame, position, normal, seeds, *, push=0.0, margins=0.35, max_yaw=None,
            yaw_index=None):
-    """Design-time IK (the rest of the body at ``q_ref``): ``frame`` at ``position`` with its z
-    axis along ``normal``, over ``joints`` (an arm, optionally with a torso joint), by bounded
-    least squares; secondary terms keep the joints ``margins`` rad away from their limits and
-    the static torques (gravity + a push of ``push`` N along −normal) small relative to the
-    torque limits; ``max_yaw`` softly bounds joint ``yaw_index``. Returns (q, position error,
-    axis error in degrees, max static torque / limit)."""
-    from scipy.optimize import least_squares
-
+    """Design-time IK (the rest of the body at ``q_ref``, :func:`wbc.ik.solve_ik`): ``frame`` at
+    ``position`` with its z axis along ``normal``, over ``joints`` (an arm, optionally with a
+    torso joint), from each of ``seeds`` (the lowest cost wins); secondary terms keep the joints
+    ``margins`` rad away from their limits and the static torques (gravity + a push of ``push``
+    N along −normal) small relative to the torque limits; ``max_yaw`` softly bounds joint
+    ``yaw_index``. Returns (q, position error, axis error in degrees, max static torque / limit)."""
     model = robot.model
     data = model.createData()
-    fid = model.getFrameId(frame)
+    fid = robot.frame_id(frame)
     jid = [model.getJointId(j) for j in joints]
     iq = np.array([model.joints[j].idx_q for j in jid])
     iv = np.array([model.joints[j].idx_v for j in jid])
     lo, hi = model.lowerPositionLimit[iq], model.upperPositionLimit[iq]
     lim = np.array([robot.torque_limits[robot.actuated_joint_names.index(j)] for j in joints])
     marg = np.broadcast_to(np.asarray(margins, float), lo.shape)
-    position = np.asarray(position, float)
     normal = np.asarray(normal, float)
-    q = np.array(q_ref, dtype=float)
 
-    def fk(x):
-        q[iq] = x
-        pin.framesForwardKinematics(model, data, q)
-        return data.oMf[fid]
-
-    def static_torque(x):
-        q[iq] = x
+    def static_torque(q):
         pin.computeJointJacobians(model, data, q)
         pin.updateFramePlacements(model, data)
-        J = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)[:3, iv]
+        J = pin.getFrameJacobian(model, data, fid, WORLD_ALIGNED)[:3, iv]
         return (pin.computeGeneralizedGravity(model, data, q)[iv] - J.T @ (push * normal)) / lim
 
-    def residual(x):
-        M = fk(x)
+    def secondary(q):
+        x = q[iq]
         m = np.minimum(x - lo, hi - x)
-        out = [100.0 * (M.translation - position), 30.0 * (M.rotation[:, 2] - normal),
-               np.maximum(0.0, marg - m) / marg, 0.5 * static_torque(x)]
+        out = [np.maximum(0.0, marg - m) / marg, 0.5 * static_torque(q)]
         if max_yaw is not None:
             out.append([3.0 * max(0.0, abs(x[yaw_index]) - max_yaw)])
         return np.concatenate(out)
 
+    targets = [FrameTarget.position(frame, position, weight=100.0), AxisTarget(frame, normal, weight=30.0)]
     best = None
     for s in seeds:
-        sol = least_squares(residual, np.clip(np.asarray(s, float), lo + 1e-6, hi - 1e-6), bounds=(lo, hi))
-        if best is None or sol.cost < best.cost:
-            best = sol
-    M = fk(best.x)
-    out = q.copy()
-    err = float(np.linalg.norm(M.translation - position))
-    ang = float(np.degrees(np.arccos(np.clip(M.rotation[:, 2] @ normal, -1.0, 1.0))))
-    ratio = float(np.max(np.abs(static_torque(best.x))))
-    return out, err, ang, ratio
+        q0 = np.array(q_ref, dtype=float)
+        q0[iq] = np.clip(np.asarray(s, float), lo + 1e-6, hi - 1e-6)
+        q, res = solve_ik(robot, q0, targets, joints=joints, extra=secondary)
+        if best is None or res.cost < best[1].cost:
+            best = (q, res)
+    q, res = best
+    ang = float(np.degrees(res.residuals[frame][1]))
+    ratio = float(np.max(np.abs(static_torque(q))))
+    return q, res.residuals[frame][0], ang, ratio
 
 
 def _square(R, n):
@@ -331,7 +110,7 @@ def _square(R, n):
 
 
 # ============================================================================ behaviour
-class Window(Walk):
+class Window(GaitView, Behaviour):
     """Clean a window with one hand while standing, then while walking along it (§V-E)."""
 
     name = "window"
@@ -341,7 +120,7 @@ class Window(Walk):
 
     @classmethod
     def add_arguments(cls, parser) -> None:
-        super().add_arguments(parser)
+        add_gait_arguments(parser)
         parser.set_defaults(steps=6, step_length=0.15)
         parser.add_argument("--force", type=float, default=20.0, help="normal force the hand applies on the glass [N]")
         parser.add_argument("--side", default="right", choices=["right", "left"], help="hand (and side of the window)")
@@ -356,11 +135,11 @@ class Window(Walk):
     def from_args(cls, robot, args):
         if args.turn:
             raise wbc.WbcError("window: the walk follows the straight window, --turn is not supported")
-        return cls(robot, steps=args.steps, step_length=args.step_length, step_width=args.step_width,
-                   t_single=args.t_single, t_double=args.t_double, step_height=args.step_height, gait=args.gait,
-                   controller=args.controller, solver=args.solver, mu=args.mu, force=args.force, side=args.side,
-                   radius=args.radius, period=args.period, stand_wipe=args.stand_wipe, end_wipe=args.end_wipe,
-                   window_distance=args.window_distance, window_friction=args.window_friction)
+        gait = gait_kwargs(args)
+        del gait["turn_deg"]
+        return cls(robot, **gait, force=args.force, side=args.side, radius=args.radius, period=args.period,
+                   stand_wipe=args.stand_wipe, end_wipe=args.end_wipe, window_distance=args.window_distance,
+                   window_friction=args.window_friction)
 
     def __init__(self, robot, *, steps: int = 6, step_length: float | None = 0.15, force: float = 20.0, side: str = "right",
                  radius: float = 0.07, period: float = 3.0, stand_wipe: float = 4.0, end_wipe: float = 1.0,
@@ -370,14 +149,14 @@ class Window(Walk):
                  t_reach: float = 1.5, t_press: float = 0.6, contact_ramp_s: float = 0.3, wipe_ramp_s: float = 1.0,
                  contact_damping: float = 0.0, lean: bool = True, shear_control: bool = True, sponge: bool = True,
                  joint_limits: bool = True, friction_model: bool = True, slip_from_reference: bool = True,
-                 **walk_kwargs):
-        if robot.name not in WINDOW_DEFAULTS:
-            raise wbc.WbcError(f"window: no cleaning-hand geometry for robot {robot.name!r}; known: {sorted(WINDOW_DEFAULTS)}")
+                 **gait):
+        """``gait``: further keywords of :class:`~sims.behaviours.stepping.Stepping` (the walk)."""
+        super().__init__(robot)
+        d = robot_params(robot, "window", required=WINDOW_KEYS)
         if side not in ("left", "right"):
             raise wbc.WbcError(f"side must be 'left' or 'right', got {side!r}")
         if not (force > 0 and math.isfinite(force)):
             raise wbc.WbcError(f"force must be > 0, got {force}")
-        d = WINDOW_DEFAULTS[robot.name]
         self.side = side
         self.force = float(force)
         self.radius, self.period = float(radius), float(period)
@@ -389,7 +168,24 @@ class Window(Walk):
         self.contact_ramp_s, self.wipe_ramp_s = float(contact_ramp_s), float(wipe_ramp_s)
         self.lean = bool(lean)
         self.shear_control = bool(shear_control)
-        # ---- the sponge and the contact frame at its end (before any controller or plant is built)
+        self._add_sponge(d, sponge)
+        self.gait = Stepping(robot, steps=steps, step_length=step_length, name=self.name, **gait)
+        self.controller = self.gait.controller
+        self._com_ref = self.gait.com_ref.copy()
+        self._com_start = self.gait.pattern.com(0.0)  # the walk's CoM at its own t = 0 (the circles' origin)
+        q0 = robot.q_reference("half_sitting")
+        robot.update(q0, np.zeros(robot.nv))
+        self._place_window(d, window_distance, hand_ahead, hand_height)
+        self._design_arm(d, q0)
+        self._q0 = q0.copy()
+        self._arm_start = q0.copy()
+        self._build_hand(q0, joint_limits, friction_model, slip_from_reference, contact_damping)
+        self._plan_clock(steps)
+        self._reset_state()
+
+    def _add_sponge(self, d, sponge: bool) -> None:
+        """The sponge and the contact frame at its end (before any controller or plant is built)."""
+        robot, side = self.robot, self.side
         self.hand_frame = f"{side}_wipe"
         gripper = robot.hands[side]
         self.sponge = bool(sponge)
@@ -409,14 +205,13 @@ class Window(Walk):
             self.standoff = 0.0
         if not robot.model.existFrame(self.hand_frame):
             robot.add_frame(self.hand_frame, gripper, (0.0, 0.0, -tip))
-        super().__init__(robot, steps=steps, step_length=step_length, **walk_kwargs)
-        self._com_start = self.pattern.com(0.0)  # the walk's CoM at its own t = 0 (the circles' origin)
-        # ---- window geometry
-        q0 = robot.q_reference("half_sitting")
-        robot.update(q0, np.zeros(robot.nv))
-        feet = [robot.frame_placement(robot.feet[s]).translation for s in ("left", "right")]
+
+    def _place_window(self, d, window_distance, hand_ahead, hand_height) -> None:
+        """The glass plane beside the feet and the wiping circle's centre and first point."""
+        robot = self.robot
+        feet = [robot.frame_placement(robot.feet[s]).translation for s in SIDES]
         mid = 0.5 * (feet[0] + feet[1])
-        sgn = -1.0 if side == "right" else 1.0  # the window's side in y
+        sgn = -1.0 if self.side == "right" else 1.0  # the window's side in y
         self.normal = np.array([0.0, -sgn, 0.0])  # out of the glass, into the robot
         self.tangents = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
         dist = d["window_distance"] if window_distance is None else float(window_distance)
@@ -426,8 +221,11 @@ class Window(Walk):
         height = d["hand_height"] if hand_height is None else float(hand_height)
         self.centre0 = np.array([mid[0] + ahead, self.window_y, self.ground_z + height])  # wiping centre on the glass
         self.start_point = self.centre0 + self.radius * self.tangents[0]  # the circle's first point
-        # ---- design-time IK: pre-contact and wiping-centre postures of the arm and chest yaw
-        self.arm_joints = [j for j in robot.actuated_joint_names
+
+    def _design_arm(self, d, q0) -> None:
+        """Design-time IK: the pre-contact and wiping-centre postures of the arm and chest yaw."""
+        robot, side = self.robot, self.side
+        self.arm_joints = [j for j in arm_joints(robot)
                            if side in j and any(k in j for k in ("arm", "shoulder", "elbow", "wrist"))]
         self.torso_joint = d["torso_joint"]
         ik_joints = [self.torso_joint] + self.arm_joints
@@ -449,19 +247,17 @@ class Window(Walk):
         data = model.createData()
         pin.framesForwardKinematics(model, data, self.q_pre)
         self.hand_R = _square(data.oMf[model.getFrameId(self.hand_frame)].rotation, self.normal)
-        self._R0_walk = dict(self._R0)  # Walk's orientation targets; the chest (and head) turn by torso_yaw
-        self._q0 = q0.copy()
-        self._arm_start = q0.copy()
-        # ---- tasks and contact of the cleaning hand
-        g = WINDOW_GAINS
-        ctrl = self.controller
+        self._R0_walk = dict(self.gait.R0)  # the walk's orientation targets; the chest (and head) turn by torso_yaw
+
+    def _build_hand(self, q0, joint_limits, friction_model, slip_from_reference, contact_damping) -> None:
+        """The cleaning hand's tasks and contact, and the walk's arm posture on the other arm."""
+        robot, side, g, ctrl, walk = self.robot, self.side, WINDOW_GAINS, self.controller, self.gait
         if hasattr(ctrl, "joint_limits"):  # the QP's q̈ bounds that stop the joints before their limits
             ctrl.joint_limits = bool(joint_limits)
-        ctrl.remove_task(self.arms)  # Walk's arm posture: keep it on the other arm (and grippers) only
-        others = [j for j in self.arms.joints if j not in self.arm_joints]
-        ga = {"kp": self.arms.kp[0], "weight": self.arms.weight}
-        self.arms = PostureTask(robot, q0, joints=others, name="arms", kp=ga["kp"], weight=ga["weight"])
-        ctrl.add_task(self.arms)
+        ctrl.remove_task(walk.arms)  # the walk's arm posture: keep it on the other arm (and grippers) only
+        others = [j for j in walk.arms.joints if j not in self.arm_joints]
+        walk.arms = PostureTask(robot, q0, joints=others, name="arms", kp=walk.arms.kp[0], weight=walk.arms.weight)
+        ctrl.add_task(walk.arms)
         self.arm = PostureTask(robot, q0, joints=self.arm_joints, name=f"{side}_arm", kp=g["reach"]["kp"],
                                weight=g["reach"]["weight"])
         ctrl.add_task(self.arm)
@@ -481,15 +277,20 @@ class Window(Walk):
                                           damping=contact_damping, friction=self.window_friction if friction_model else 0.0,
                                           offset=self.standoff, slip_eps=SLIP_EPS, name=f"{side}_hand").bind(robot)
         self.force_task = ContactForceTask(self.hand_contact, {"Fz": 0.0}, weight=g["force"]["weight"])
-        self.shear.weight = g["foot_shear"]["weight"]
-        if not shear_control:
-            self.double_support_tasks.remove(self.shear)
-            if self.shear in self.controller.tasks:
-                self.controller.remove_task(self.shear)
-        # ---- schedule
+        self.hand_schedule = contact_schedule()
+        walk.shear.weight = g["foot_shear"]["weight"]
+        if not self.shear_control:
+            walk.double_support_tasks.remove(walk.shear)
+            if walk.shear in ctrl.tasks:
+                ctrl.remove_task(walk.shear)
+
+    def _plan_clock(self, steps: int) -> None:
+        """The timeline: settle, reach, approach (with its time budget), press, wipe, walk, end."""
         self.t_touch_budget = self.t_settle + self.t_reach + (self.gap + 0.01) / self.approach_speed + 0.3
         self.t_walk = self.t_touch_budget + self.t_press + self.stand_wipe
-        self.duration = self.t_walk + (self.pattern.duration if steps > 0 else 0.0) + self.end_wipe
+        self.duration = self.t_walk + (self.gait.pattern.duration if steps > 0 else 0.0) + self.end_wipe
+
+    def _reset_state(self) -> None:
         self.phase = "settle"
         self.t_touch = None
         self.touch_point = None
@@ -578,7 +379,9 @@ class Window(Walk):
     # ------------------------------------------------------------------ per step
     def update(self, t, q, v, plant) -> None:
         robot, ctrl = self.robot, self.controller
-        super().update(self._walk_clock(t), q, v, plant)  # robot.update, feet, CoM, orientations
+        robot.update(q, v)
+        self.gait.controller_dt = self.controller_dt
+        self.gait.update(self._walk_clock(t), plant)  # feet, CoM, orientations
         f_meas = self._measured_hand_normal(plant)
         self._f_meas = f_meas
         self._touching = self._window_links(plant)
@@ -600,7 +403,7 @@ class Window(Walk):
                 self.phase = "approach"
                 self._approach_start = (t, robot.frame_placement(self.hand_frame).translation.copy())
                 g = WINDOW_GAINS["arm_posture"]
-                self._set_gains(self.arm, g["kp"])
+                set_pd_gains(self.arm, g["kp"])
                 self.arm.weight = g["weight"]
                 self.arm.set_target(self.q_centre)
                 self.arm.set_velocity_reference(np.zeros(self.arm.dim), np.zeros(self.arm.dim))
@@ -625,23 +428,19 @@ class Window(Walk):
             self._lean = -(self._f_ref * h / (robot.mass * 9.81)) * self.normal
             self._lean[2] = 0.0
         self._com_ref = c.pos + self._lean
-        self.com.set_target(self._com_ref, c.vel, c.acc)
+        self.gait.com.set_target(self._com_ref, c.vel, c.acc)
 
     def _turn_chest(self, s: float) -> None:
-        """Chest (and head) orientation targets of Walk turned by s · torso_yaw about z, and the
-        leg/torso posture's chest-yaw reference with them."""
+        """Chest (and head) orientation targets of the walk turned by s · torso_yaw about z, and
+        the leg/torso posture's chest-yaw reference with them."""
         Rz = pin.exp3(np.array([0.0, 0.0, s * self.torso_yaw]))
         for key in ("torso", "head"):
             if key in self._R0_walk:
-                self._R0[key] = Rz @ self._R0_walk[key]
+                self.gait.R0[key] = Rz @ self._R0_walk[key]
         q = self._q0.copy()
         jq = self.robot.model.joints[self.robot.model.getJointId(self.torso_joint)].idx_q
         q[jq] = s * self.torso_yaw
-        self.posture.set_target(q)
-
-    def _set_gains(self, task, kp):
-        task.kp[:] = kp
-        task.kd[:] = 2.0 * np.sqrt(kp)
+        self.gait.posture.set_target(q)
 
     def _event(self, t, name, **kw):
         self.events.append({"t": float(t), "event": name, **kw})
@@ -653,15 +452,15 @@ class Window(Walk):
         ctrl.remove_task(self.approach)
         self.wipe.set_target(self.touch_point, np.zeros(3), np.zeros(3))
         ctrl.add_task(self.wipe)
-        self.hand_contact.activation = MIN_ACTIVATION
-        ctrl.add_contact(self.hand_contact)
+        self.hand_schedule.ramp_in(self.hand_contact, t, self.contact_ramp_s)
+        self.hand_schedule.update(ctrl, t)  # the contact comes in now, at the floor activation
         ctrl.add_task(self.force_task)
         self.phase = "press"
         self._event(t, "touch", position=self.touch_point.tolist(), measured_n=self._f_meas)
 
     def _update_contact(self, t, f_meas):
         tc = t - self.t_touch
-        self.hand_contact.activation = max(MIN_ACTIVATION, smoothstep(tc / self.contact_ramp_s))
+        self.hand_schedule.update(self.controller, t)
         ramp = smoothstep(tc / self.t_press)
         self._f_ref = self.force * ramp
         if ramp >= 1.0 and self.phase == "press":
@@ -684,7 +483,7 @@ class Window(Walk):
 
     # ------------------------------------------------------------------ log
     def extra_log(self, t) -> dict:
-        out = super().extra_log(self._walk_clock(t))
+        out = self.gait.extra_log(self._walk_clock(t))
         out["ref/hand"] = self._path_ref
         out["ref/hand_force"] = self._f_ref
         out["meas/hand_normal"] = self._f_meas
@@ -699,13 +498,13 @@ class Window(Walk):
     # ------------------------------------------------------------------ metrics
     def metrics(self, log, **kw) -> dict:
         m = super().metrics(log, **kw)
-        t = log["t"]
+        m.update(self.gait.metrics(log))
         hand = f"{self.side}_hand"
         feet = [n for n, _ in self.tracked_contacts() if n.endswith("foot")]
         m["max_friction_use"] = max(m["contacts"][n]["max_friction_use"] for n in feet)
         m["min_normal_force_n"] = min((m["contacts"][n]["min_normal_force_n"] for n in feet
                                        if m["contacts"][n]["min_normal_force_n"] is not None), default=None)
-        for td in m.get("touchdowns", []):  # Walk records them on its own clock
+        for td in m.get("touchdowns", []):  # the walk records them on its own clock
             td["t"] += self.t_walk
             if td.get("scheduled") is not None:
                 td["scheduled"] += self.t_walk
@@ -723,6 +522,16 @@ class Window(Walk):
                   "lost_contact": True, "lost_contact_s": None})
         if self.t_touch is None:
             return m
+        m.update(self._force_metrics(log, hand, fm, fref, fpred))
+        m.update(self._path_metrics(log, hand))
+        m.update(self._touch_and_torque_metrics(log, fm))
+        return m
+
+    def _force_metrics(self, log, hand, fm, fref, fpred) -> dict:
+        """The hand's normal force against its reference once the force ramp is over, and the
+        contact losses."""
+        m = {}
+        t = log["t"]
         after = t >= self.t_touch + self.t_press  # the force ramp is over
         if after.any():
             err = fm[after] - fref[after]
@@ -748,6 +557,12 @@ class Window(Walk):
             loaded = fm[after] > LOADED
             use = ft[loaded] / (self.window_friction * fm[after][loaded])
             m["hand_friction_use"] = float(np.median(use)) if loaded.any() else None  # ≈ 1: sliding
+        return m
+
+    def _path_metrics(self, log, hand) -> dict:
+        """The wiping path's in-plane error (standing and walking)."""
+        m = {}
+        t = log["t"]
         wiping = t >= self.t_touch + self.t_press
         if wiping.any():
             e = (log[f"{hand}/pos"] - log["ref/hand"]) @ self.tangents.T
@@ -757,6 +572,12 @@ class Window(Walk):
             walking = wiping & (t >= self.t_walk)
             if walking.any():
                 m["path_error_rms_walking_m"] = float(np.sqrt(np.mean(np.linalg.norm(e[walking], axis=1) ** 2)))
+        return m
+
+    def _touch_and_torque_metrics(self, log, fm) -> dict:
+        """The force peak of the touch and the cleaning arm's largest torque ratio."""
+        m = {}
+        t = log["t"]
         before = (t >= self.t_touch) & (t < self.t_touch + 0.1)
         m["touch_peak_force_n"] = float(np.max(fm[before])) if before.any() else None
         tau = np.abs(log["tau"])
@@ -768,7 +589,8 @@ class Window(Walk):
 
     def plots(self, log, out) -> None:
         super().plots(log, out)
-        from ..plots import plot_window
+        from ..plots import plot_walk, plot_window
 
+        plot_walk(self.gait, log, out)
         plot_window(self, log, out)
 
