@@ -94,7 +94,12 @@ def test_extra_residual(robot):
     iq = robot.model.joints[robot.model.getJointId("arm_left_4_joint")].idx_q
     q, res = solve_ik(robot, q0, [], joints=["arm_left_4_joint"], extra=lambda q: np.array([q[iq] + 1.0]))
     assert q[iq] == pytest.approx(-1.0, abs=1e-6)
-    assert res.cost < 1e-12
+    assert res.cost < 1e-12 and res.converged
+    # a residual that pulls the joint beyond its position limit: it stops at the limit, the
+    # constrained optimum, and the solve reports convergence (the clipped motion vanished)
+    lo = robot.model.lowerPositionLimit[iq]
+    q, res = solve_ik(robot, q0, [], joints=["arm_left_4_joint"], extra=lambda q: np.array([q[iq] - lo + 1.0]))
+    assert q[iq] == lo and res.converged
 
 
 def test_out_of_reach_reports_not_converged(robot):

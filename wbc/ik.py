@@ -82,7 +82,8 @@ class Posture:
 class IKResult:
     """What :func:`solve_ik` reached.
 
-    ``converged``: the step fell below ``tolerance`` and every hard target is within
+    ``converged``: the step (or, with a joint held at a position limit, the motion it gave)
+    fell below ``tolerance`` in the last phase and every hard target is within
     ``residual_tolerance``. ``residuals[frame] = (position error, rotation error)`` on the
     selected rows (m, rad; 0 for a satisfied one-sided target; for an axis target the angle
     between the axes; the largest of each over the targets on one frame), ``com_error`` the
@@ -212,17 +213,20 @@ def solve_ik(robot, q0, targets: Sequence = (), *, com: ComTarget | None = None,
     if robot.floating_base:
         lo[:7], hi[:7] = -1e9, 1e9
     has_hard = any(r.hard for r in rows)
-    n, it = np.inf, 0
+    n, moved, it, polish = np.inf, np.inf, 0, False
     for it in range(iterations):
         polish = it >= iterations // 2 or not has_hard  # soft weights first (robust far away), equalities last
         dq = _step(model.nv, *terms.linearise(model, data, q, polish), cols, damping)
         n = float(np.linalg.norm(dq))
         if n > max_step:
             dq *= max_step / n
-        q = np.clip(pin.integrate(model, q, dq), lo, hi)
+        q_next = np.clip(pin.integrate(model, q, dq), lo, hi)
+        moved = float(np.linalg.norm(pin.difference(model, q, q_next)))  # less than n at a joint limit
+        q = q_next
         if n < tolerance and polish:
             break
-    return q, _result(model, data, q, rows, com, posture, extra, n, it + 1, tolerance, residual_tolerance)
+    stationary = polish and min(n, moved) < tolerance
+    return q, _result(model, data, q, rows, com, posture, extra, n, it + 1, stationary, residual_tolerance)
 
 
 class _Terms:
@@ -297,7 +301,7 @@ def _step(nv, Js, es, Jh, eh, cols, damping) -> np.ndarray:
     return dq
 
 
-def _result(model, data, q, rows, com, posture, extra, step, iterations, tolerance, residual_tolerance) -> IKResult:
+def _result(model, data, q, rows, com, posture, extra, step, iterations, stationary, residual_tolerance) -> IKResult:
     pin.framesForwardKinematics(model, data, q)
     res, cost, hard_ok = {}, 0.0, True
     for r in rows:
@@ -316,5 +320,5 @@ def _result(model, data, q, rows, com, posture, extra, step, iterations, toleran
         cost += float(com.weight ** 2 * d @ d)
     if extra is not None:
         cost += float(np.sum(np.asarray(extra(q), float) ** 2))
-    converged = bool(step < tolerance and hard_ok)
+    converged = bool(stationary and hard_ok)
     return IKResult(converged, iterations, res, com_error, cost, float(step))
