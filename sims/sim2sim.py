@@ -44,6 +44,8 @@ def _outcome(m: dict) -> str:
         if b == "window":
             s += (f"; hand {m.get('normal_force_mean_n', float('nan')):.1f} N, "
                   f"{100 * m.get('normal_force_within_25pct', 0.0):.0f} % within ±25 %")
+            if m.get("normal_force_within_25pct_10ms") is not None:
+                s += f" ({100 * m['normal_force_within_25pct_10ms']:.0f} % of 10 ms means)"
         return s
     if b == "jump":
         apex = m.get("apex_height_m")

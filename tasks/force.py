@@ -18,22 +18,81 @@ class ContactForceTask(ForceTask):
     """Desired values for selected components of one contact's force.
 
     ``ContactForceTask(hand_contact, {"Fz": -20.0})`` asks the hand to push 20 N along the
-    contact normal (f_c is robot-on-environment, so pushing is F_z < 0)."""
+    contact normal (f_c is robot-on-environment, so pushing is F_z < 0).
 
-    def __init__(self, contact, targets: dict[str, float], *, name=None, **kwargs):
+    **Force feedback** (optional; off by default: the desired force is the target, a pure
+    feed-forward that trusts the rigid-contact model of eq. (2)). With ``kp_force`` or
+    ``ki_force`` > 0 and the measured force given at every control step
+    (:meth:`set_measured`, the same components and convention), the rows ask instead for
+
+        f_d = f* + k_p e + k_i ∫ e dt,     e = f* − f̂,
+
+    per component: f* the target, f̂ the measured force low-passed with time constant
+    ``filter_tau`` [s] (f̂ ← f̂ + dt/(τ + dt) (f_m − f̂); 0: unfiltered). The integral term is
+    clamped to ±``integral_limit`` [N] (anti-windup; default 0.5 |f*| at each step), and f_d
+    keeps the target's sign (a push is never turned into a pull). When the plant's contact is
+    softer or rubs differently from the controller's model, the measured force drifts from the
+    feed-forward one: the proportional term reacts to the error within a control step, the
+    integral one removes its mean. Before the first measurement, and after :meth:`reset_feedback`,
+    f_d = f*."""
+
+    def __init__(self, contact, targets: dict[str, float], *, name=None, kp_force: float = 0.0, ki_force: float = 0.0,
+                 filter_tau: float = 0.0, integral_limit: float | None = None, **kwargs):
         names = getattr(contact, "component_names", None)
         if names is None:
             raise WbcError("ContactForceTask needs a Contact object")
         for comp in targets:
             if comp not in names:
                 raise WbcError(f"{contact.name} has no force component {comp!r}; components: {names}")
+        for label, value in (("kp_force", kp_force), ("ki_force", ki_force), ("filter_tau", filter_tau)):
+            if not (math.isfinite(value) and value >= 0):
+                raise WbcError(f"ContactForceTask: {label} must be finite and >= 0, got {value}")
+        if integral_limit is not None and not (math.isfinite(integral_limit) and integral_limit >= 0):
+            raise WbcError(f"ContactForceTask: integral_limit must be finite and >= 0, got {integral_limit}")
         super().__init__(name or f"{contact.name}_force", len(targets), **kwargs)
         self.contact = contact
         self.components = list(targets)
         self.target = _vec(f"{self.name} target", [targets[c] for c in self.components], len(self.components))
+        self.kp_force, self.ki_force = float(kp_force), float(ki_force)
+        self.filter_tau = float(filter_tau)
+        self.integral_limit = None if integral_limit is None else float(integral_limit)
+        self.reset_feedback()
+
+    @property
+    def feedback(self) -> bool:
+        """Whether the force-feedback law is on (a gain > 0)."""
+        return self.kp_force > 0 or self.ki_force > 0
+
+    def reset_feedback(self) -> None:
+        """Forget the measurements and the integral (e.g. when the contact is made again)."""
+        self.measured = None  # f̂, the filtered measurement
+        self.integral = np.zeros(len(self.components))  # k_i ∫ e dt [N]
 
     def set_target(self, targets: dict[str, float]) -> None:
         self.target = np.array([float(targets.get(c, t)) for c, t in zip(self.components, self.target)])
+
+    def set_measured(self, measured: dict[str, float], dt: float) -> None:
+        """The contact's measured force components (robot on environment, as the target), the
+        control period ``dt`` [s]: updates f̂ and the integral of the feedback law."""
+        f = np.array([float(measured[c]) for c in self.components])
+        if not np.all(np.isfinite(f)) or not (math.isfinite(dt) and dt > 0):
+            raise WbcError(f"{self.name}: measured force {f} and dt {dt} must be finite (dt > 0)")
+        if self.measured is None or self.filter_tau == 0:
+            self.measured = f
+        else:
+            self.measured = self.measured + dt / (self.filter_tau + dt) * (f - self.measured)
+        if self.ki_force:
+            e = self.target - self.measured
+            lim = 0.5 * np.abs(self.target) if self.integral_limit is None else self.integral_limit
+            self.integral = np.clip(self.integral + self.ki_force * e * dt, -lim, lim)
+
+    def desired(self) -> np.ndarray:
+        """f_d of the feedback law (the target itself without feedback or measurement)."""
+        if not self.feedback or self.measured is None:
+            return self.target
+        fd = self.target + self.kp_force * (self.target - self.measured) + self.integral
+        # never the opposite sign of the target (a unilateral contact's push stays a push)
+        return np.where(self.target * fd < 0, 0.0, fd)
 
     def contacts_needed(self) -> tuple:
         return (self.contact,)
@@ -43,7 +102,7 @@ class ContactForceTask(ForceTask):
         G = np.zeros((self.dim, sum(c.dim for c in contacts)))
         for i, comp in enumerate(self.components):
             G[i, off + self.contact.component_names.index(comp)] = 1.0
-        return G, self.target
+        return G, self.desired()
 
 
 def _orthonormal_complement(a) -> tuple:

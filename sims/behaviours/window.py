@@ -370,7 +370,7 @@ class Window(Walk):
                  t_reach: float = 1.5, t_press: float = 0.6, contact_ramp_s: float = 0.3, wipe_ramp_s: float = 1.0,
                  contact_damping: float = 0.0, lean: bool = True, shear_control: bool = True, sponge: bool = True,
                  joint_limits: bool = True, friction_model: bool = True, slip_from_reference: bool = True,
-                 **walk_kwargs):
+                 force_feedback: dict | None = None, **walk_kwargs):
         if robot.name not in WINDOW_DEFAULTS:
             raise wbc.WbcError(f"window: no cleaning-hand geometry for robot {robot.name!r}; known: {sorted(WINDOW_DEFAULTS)}")
         if side not in ("left", "right"):
@@ -480,7 +480,10 @@ class Window(Walk):
         self.hand_contact = NormalContact(self.hand_frame, self.normal, f_min=1.0, f_max=max(4.0 * self.force, 50.0),
                                           damping=contact_damping, friction=self.window_friction if friction_model else 0.0,
                                           offset=self.standoff, slip_eps=SLIP_EPS, name=f"{side}_hand").bind(robot)
-        self.force_task = ContactForceTask(self.hand_contact, {"Fz": 0.0}, weight=g["force"]["weight"])
+        # force_feedback: the hand force task's feedback law on the measured normal force
+        # (tasks.force.ContactForceTask: kp_force, ki_force, filter_tau, integral_limit)
+        self.force_task = ContactForceTask(self.hand_contact, {"Fz": 0.0}, weight=g["force"]["weight"],
+                                           **(force_feedback or {}))
         self.shear.weight = g["foot_shear"]["weight"]
         if not shear_control:
             self.double_support_tasks.remove(self.shear)
@@ -674,6 +677,8 @@ class Window(Walk):
             self.phase = "end"
             self._event(t, "end of walk")
         self.force_task.set_target({"Fz": -self._f_ref})
+        if self.force_task.feedback:
+            self.force_task.set_measured({"Fz": -f_meas}, getattr(self, "controller_dt", 1e-3))
         p, v, a = self.path_reference(t)
         self._path_ref = p
         self.wipe.set_target(p, v, a)
@@ -728,6 +733,12 @@ class Window(Walk):
             err = fm[after] - fref[after]
             m["normal_force_error_rms_n"] = float(np.sqrt(np.mean(err**2)))
             m["normal_force_within_25pct"] = float(np.mean(np.abs(err) <= 0.25 * fref[after]))
+            # the same over 10 ms means (consecutive blocks of the log): what a 100 Hz force sensor reads
+            k = max(1, int(round(0.01 / (t[1] - t[0])))) if len(t) > 1 else 1
+            nb = len(err) // k
+            if nb:
+                eb, rb = err[:nb * k].reshape(nb, k).mean(axis=1), fref[after][:nb * k].reshape(nb, k).mean(axis=1)
+                m["normal_force_within_25pct_10ms"] = float(np.mean(np.abs(eb) <= 0.25 * rb))
             m["normal_force_mean_n"] = float(np.mean(fm[after]))
             m["normal_force_min_n"] = float(np.min(fm[after]))
             m["normal_force_max_n"] = float(np.max(fm[after]))

@@ -1,0 +1,126 @@
+"""ContactForceTask's force-feedback law (tasks/force.py):
+
+    f_d = f* + k_p e + k_i ∫ e dt,   e = f* − f̂,
+
+f̂ the measured force low-passed with time constant τ, the integral clamped, f_d never of the
+opposite sign of f*. Checked against the law's closed forms and, in closed loop with a plant
+that delivers only a fraction of the commanded force, against the integral's defining property
+(no steady-state error); the controller's contact force equals f_d.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import wbc
+from contacts import PointContact, foot_contact
+from tasks import ComTask, ContactForceTask
+from tests.reference import pinocchio_constraint_dynamics
+
+DT = 1e-3
+
+
+@pytest.fixture(scope="module")
+def talos():
+    return wbc.load_robot("talos")
+
+
+def hand(**kw):
+    return PointContact("gripper_left_base_link", name="hand", f_min=0.0, **kw)
+
+
+def target_of(task, talos=None):
+    return task.rows(talos, [task.contact])[1]
+
+
+def test_without_gains_the_target_is_feed_forward():
+    task = ContactForceTask(hand(), {"Fz": -20.0})
+    assert not task.feedback
+    task.set_measured({"Fz": -5.0}, DT)
+    np.testing.assert_array_equal(target_of(task), [-20.0])
+
+
+def test_proportional_term_pushes_against_the_error():
+    """Measured push too weak (−10 N of −20 N): f_d = −20 + k_p (−20 + 10) pushes harder; too
+    strong: pushes less."""
+    task = ContactForceTask(hand(), {"Fz": -20.0}, kp_force=0.5)
+    np.testing.assert_array_equal(target_of(task), [-20.0])  # no measurement yet
+    task.set_measured({"Fz": -10.0}, DT)
+    assert target_of(task)[0] == pytest.approx(-25.0)
+    task.set_measured({"Fz": -30.0}, DT)
+    assert target_of(task)[0] == pytest.approx(-15.0)
+    # a far too strong push never turns the desired push into a pull
+    task.set_measured({"Fz": -100.0}, DT)
+    assert target_of(task)[0] == 0.0
+
+
+def test_integral_accumulates_the_error_and_is_clamped():
+    task = ContactForceTask(hand(), {"Fz": -20.0}, ki_force=50.0)
+    for k in range(1, 11):
+        task.set_measured({"Fz": -10.0}, DT)  # e = −10 N
+        assert target_of(task)[0] == pytest.approx(-20.0 - 50.0 * 10.0 * DT * k)
+    for _ in range(1000):
+        task.set_measured({"Fz": -10.0}, DT)
+    assert target_of(task)[0] == pytest.approx(-30.0)  # clamped at 0.5 |f*| = 10 N
+    task.reset_feedback()
+    np.testing.assert_array_equal(target_of(task), [-20.0])
+    limited = ContactForceTask(hand(), {"Fz": -20.0}, ki_force=50.0, integral_limit=2.0)
+    for _ in range(100):
+        limited.set_measured({"Fz": -10.0}, DT)
+    assert target_of(limited)[0] == pytest.approx(-22.0)
+
+
+def test_measurement_filter_is_first_order():
+    tau = 0.01
+    task = ContactForceTask(hand(), {"Fz": -20.0}, kp_force=1.0, filter_tau=tau)
+    task.set_measured({"Fz": -20.0}, DT)  # the first measurement initialises the filter
+    for k in range(1, 30):
+        task.set_measured({"Fz": -10.0}, DT)  # a step of +10 N
+        fhat = -20.0 + 10.0 * (1.0 - (tau / (tau + DT)) ** k)
+        assert task.measured[0] == pytest.approx(fhat)
+        assert target_of(task)[0] == pytest.approx(-20.0 + (-20.0 - fhat))
+
+
+def test_integral_removes_a_plant_that_delivers_less_force():
+    """Closed loop with a plant whose contact delivers 80 % of the commanded force: the
+    feed-forward settles at 16 N, the integral law at the 20 N target (within 0.1 %); the
+    proportional law alone leaves e = (1 − g) f* / (1 + g k_p)."""
+    def settle(**gains):
+        task = ContactForceTask(hand(), {"Fz": -20.0}, **gains)
+        for _ in range(3000):
+            task.set_measured({"Fz": 0.8 * target_of(task)[0]}, DT)
+        return 0.8 * target_of(task)[0]
+
+    assert settle() == pytest.approx(-16.0)
+    assert settle(ki_force=20.0) == pytest.approx(-20.0, rel=1e-3)
+    assert settle(kp_force=0.5) == pytest.approx(-20.0 + 0.2 * 20.0 / 1.4, rel=1e-6)
+
+
+def test_the_controller_applies_the_desired_force(talos):
+    """With feedback the controller's (and the rigid dynamics') hand force is f_d, not f*."""
+    q, v = talos.q_reference(), np.zeros(talos.nv)
+    talos.update(q, v)
+    h = hand().bind(talos)
+    contacts = [foot_contact(talos, "left"), foot_contact(talos, "right"), h]
+    task = ContactForceTask(h, {"Fz": -20.0}, kp_force=1.0)
+    task.set_measured({"Fz": -15.0}, DT)
+    res = wbc.ClosedFormController(talos, contacts, [ComTask(talos.com.copy()), task], clip=False).compute(q, v)
+    _, f = pinocchio_constraint_dynamics(talos, q, v, res.tau, contacts)
+    assert res.forces["hand"][2] == pytest.approx(-25.0, rel=1e-8)
+    assert f[12 + 2] == pytest.approx(-25.0, rel=1e-8)
+
+
+@pytest.mark.parametrize("kw", [{"kp_force": -1.0}, {"ki_force": float("nan")}, {"filter_tau": -0.1},
+                                {"integral_limit": -1.0}])
+def test_bad_gains_are_refused(kw):
+    with pytest.raises(wbc.WbcError, match="ContactForceTask"):
+        ContactForceTask(hand(), {"Fz": -20.0}, **kw)
+
+
+def test_bad_measurement_is_refused():
+    task = ContactForceTask(hand(), {"Fz": -20.0}, ki_force=1.0)
+    with pytest.raises(wbc.WbcError, match="finite"):
+        task.set_measured({"Fz": float("nan")}, DT)
+    with pytest.raises(wbc.WbcError, match="finite"):
+        task.set_measured({"Fz": -20.0}, 0.0)
