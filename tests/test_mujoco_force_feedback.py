@@ -124,3 +124,49 @@ def test_bad_measurement_is_refused():
         task.set_measured({"Fz": float("nan")}, DT)
     with pytest.raises(wbc.WbcError, match="finite"):
         task.set_measured({"Fz": -20.0}, 0.0)
+
+
+# ------------------------------------------------------------------ MuJoCo's sliding contact
+def _sliding_ball(speed: float, mu: float = 0.2, push: float = 20.0) -> np.ndarray:
+    """A 2 kg ball (radius 4.5 cm, the window's sponge) on a vertical glass with the MuJoCo
+    plant's contact options, pushed on it with a constant force and dragged along it at
+    ``speed`` by a stiff velocity servo (no whole-body controller): the normal contact force
+    of each step after the start [N]."""
+    import mujoco
+
+    from sims.mujoco_plant import CONTACT
+
+    sr, si = CONTACT["solref"], CONTACT["solimp"]
+    xml = f"""<mujoco><option timestep="0.001" gravity="0 0 0" cone="{CONTACT['cone']}" impratio="{CONTACT['impratio']}"
+      solver="Newton" iterations="{CONTACT['iterations']}" tolerance="{CONTACT['tolerance']}"
+      noslip_iterations="{CONTACT['noslip_iterations']}" integrator="implicitfast"/>
+      <worldbody><geom type="box" size="1 0.005 1" pos="0 -0.005 0" friction="{mu} 0 0" priority="1"
+        solref="{sr[0]} {sr[1]}" solimp="{' '.join(map(str, si))}"/>
+      <body pos="0 0.045 0"><joint type="slide" axis="1 0 0"/><joint type="slide" axis="0 1 0"/>
+        <joint type="slide" axis="0 0 1"/><geom type="sphere" size="0.045" mass="2" friction="1 0 0"
+        solref="{sr[0]} {sr[1]}" solimp="{' '.join(map(str, si))}"/></body></worldbody></mujoco>"""
+    m = mujoco.MjModel.from_xml_string(xml)
+    d = mujoco.MjData(m)
+    f6, out = np.zeros(6), []
+    for i in range(2000):
+        v_ref = speed if i >= 300 else 0.0
+        d.qfrc_applied[:] = [400.0 * (v_ref - d.qvel[0]) + mu * push * (v_ref > 0), -push, -200.0 * d.qvel[2]]
+        mujoco.mj_step(m, d)
+        fn = 0.0
+        for k in range(d.ncon):
+            mujoco.mj_contactForce(m, d, k, f6)
+            fn += f6[0]
+        out.append(fn)
+    return np.array(out[1000:])
+
+
+def test_mujoco_sliding_contact_chatters_under_a_constant_push():
+    """docs/mujoco.md's explanation of the window's hand-force chatter: with no controller, a
+    constant 20 N push on a ball sliding at the wiping speed (0.147 m/s) on μ = 0.2 gives a
+    contact force that drops to 0 N on some steps (the ball leaves the glass) with the right
+    mean, while at 0.03 m/s it is the push at every step, and on frictionless glass too."""
+    fast = _sliding_ball(0.147)
+    assert fast.min() == 0.0 and fast.max() > 22.0
+    assert abs(fast.mean() - 20.0) < 0.2  # the impulse is right, only its timing chatters
+    for f in (_sliding_ball(0.03), _sliding_ball(0.147, mu=0.0)):
+        np.testing.assert_allclose(f, 20.0, rtol=1e-3)
