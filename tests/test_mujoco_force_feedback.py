@@ -170,3 +170,18 @@ def test_mujoco_sliding_contact_chatters_under_a_constant_push():
     assert abs(fast.mean() - 20.0) < 0.2  # the impulse is right, only its timing chatters
     for f in (_sliding_ball(0.03), _sliding_ball(0.147, mu=0.0)):
         np.testing.assert_allclose(f, 20.0, rtol=1e-3)
+
+
+def test_window_feeds_the_measured_hand_force_to_its_force_task():
+    """Window(force_feedback=...) builds the hand's force task with those gains and gives it
+    the plant's measured normal force (robot on the glass: Fz = −f_meas) at each contact step."""
+    from sims.behaviours.window import Window
+
+    beh = Window(wbc.load_robot("talos"), steps=0, force_feedback={"kp_force": 0.5, "ki_force": 10.0})
+    task = beh.force_task
+    assert (task.kp_force, task.ki_force) == (0.5, 10.0)
+    beh.controller_dt = DT
+    beh.t_touch, beh.phase, beh.touch_point = 0.0, "press", beh.start_point.copy()
+    beh._update_contact(beh.t_press, 15.0)  # the force ramp is over: f* = −20 N
+    np.testing.assert_allclose(task.measured, [-15.0])
+    np.testing.assert_allclose(task.desired(), [-20.0 + 0.5 * (-5.0) + 10.0 * (-5.0) * DT])
