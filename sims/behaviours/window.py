@@ -168,6 +168,7 @@ class Window(GaitView, Behaviour):
         self.contact_ramp_s, self.wipe_ramp_s = float(contact_ramp_s), float(wipe_ramp_s)
         self.lean = bool(lean)
         self.shear_control = bool(shear_control)
+        self.force_feedback = dict(force_feedback or {})
         self._add_sponge(d, sponge)
         self.gait = Stepping(robot, steps=steps, step_length=step_length, name=self.name, **gait)
         self.controller = self.gait.controller
@@ -279,7 +280,7 @@ class Window(GaitView, Behaviour):
         # force_feedback: the hand force task's feedback law on the measured normal force
         # (tasks.force.ContactForceTask: kp_force, ki_force, filter_tau, integral_limit)
         self.force_task = ContactForceTask(self.hand_contact, {"Fz": 0.0}, weight=g["force"]["weight"],
-                                           **(force_feedback or {}))
+                                           **self.force_feedback)
         self.hand_schedule = contact_schedule()
         walk.shear.weight = g["foot_shear"]["weight"]
         if not self.shear_control:
