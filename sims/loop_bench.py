@@ -1,7 +1,7 @@
 """What a PyBullet step between two control steps costs a controller: ``python -m sims.loop_bench``.
 
 The benchmark (``python -m sims.bench``) times control steps back to back, like the peers'
-figures the QP issue's bound comes from. In a simulation every control step follows a
+figures the control-step bound (``sims.bench.CONTROL_STEP_BOUND_US``) comes from. In a simulation every control step follows a
 PyBullet step, which evicts the controller's code and data from the CPU caches, and the
 controller then takes longer (the walking runs measure 1.3–1.7× their replayed time). This
 script measures that effect alone, on the benchmark's own problems: each controller runs the
@@ -10,7 +10,7 @@ standing on the ground plane between two timed steps (the plant is driven by the
 own torque and put back to its initial state every 500 steps, so that it keeps its contacts),
 the two runs interleaved. Controllers:
 
-- ``double_support/qp_proxsuite``: the benchmark's case (a), the QP issue's bound's case;
+- ``double_support/qp_proxsuite``: the benchmark's case (a), the control-step bound's case;
 - ``double_support_walking/qp_proxsuite``: the walking controller's double-support step;
 - ``double_support_walking/inlined_floor``: the same step written out by hand
   (:mod:`sims.bench.floor`), the floor of pure Python.

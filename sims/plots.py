@@ -87,7 +87,7 @@ def plot_standard(beh, log, out, pushes=None) -> list[Path]:
 def plot_controller_time(beh, log, out) -> Path:
     """``timing.png``: the controller's step time in the loop (and, when the run was replayed,
     back to back without the plant, :mod:`sims.replay`), over time and as a distribution,
-    against the QP issue's bound (median and p95). The replay runs after the loop: on a shared
+    against the control-step bound (median and p95). The replay runs after the loop: on a shared
     machine the two can meet different phases of its speed."""
     from .bench import CONTROL_STEP_BOUND_US
 

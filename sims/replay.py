@@ -2,7 +2,7 @@
 
 In the control loop every step follows a PyBullet step (and the behaviour's and the
 logger's work), which evicts the controller's data from the CPU caches. The benchmark
-(``python -m sims.bench``), like the peers' figures the QP issue's bound comes from, runs
+(``python -m sims.bench``), like the peers' figures the control-step bound (``sims.bench.CONTROL_STEP_BOUND_US``) comes from, runs
 steps back to back. To compare like with like the runner records what the behaviour asks
 the plant (:class:`RecordingPlant`), and afterwards a fresh behaviour, built the same way,
 receives the run's own (t, q, v) and the recorded answers in order (:class:`ReplayPlant`);

@@ -1,8 +1,8 @@
 """Largest push standing survives: a bisection on the push magnitude, per direction.
 
 A trial survives when the robot does not fall, no foot lifts (measured normal force stays
-above 5 N on both soles) and no foot tilts more than 1°: the issue's "without stepping and
-without a foot lifting".
+above 5 N on both soles) and no foot tilts more than 1°: a push absorbed without stepping and without a foot
+lifting.
 """
 
 from __future__ import annotations

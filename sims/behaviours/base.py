@@ -237,7 +237,7 @@ def _within_bound(times) -> bool:
 
 def _replayed_time(log) -> dict:
     """The controller time of the run's steps replayed back to back (:mod:`sims.replay`), when
-    the run recorded it: the benchmark's conditions, the QP issue's bound's own."""
+    the run recorded it: the benchmark's conditions, the control-step bound's own."""
     if "ctrl_replay_us" not in log:
         return {}
     rep = log["ctrl_replay_us"]
