@@ -16,7 +16,7 @@ import numpy as np
 from scipy.linalg import solve_discrete_are
 
 __all__ = ["Footstep", "plan_footsteps", "GaitPhase", "FootState", "CoMState",
-           "WalkingPattern", "GaitTimeline"]
+           "WalkingPattern", "GaitTimeline", "dcm_step_offset", "clamp_footstep", "StepLimits", "StepAdapter"]
 
 SIDES = ("left", "right")
 
@@ -183,11 +183,22 @@ class WalkingPattern:
         pose = {"left": _as_pose(left_foot), "right": _as_pose(right_foot)}
         self.initial_feet = dict(pose)
         self.z_ground = 0.5 * (pose["left"][0][2] + pose["right"][0][2])
-        mid0 = 0.5 * (pose["left"][0] + pose["right"][0])
+        self._swing_shifts = {}  # (side, swing index) -> [(t_from, t_to, delta_xy (2,))], see shift_footsteps
+        self._build_timeline()
+        if mode == "preview":
+            self._build_preview(self._mid0[:2], float(preview_time), float(q_zmp), float(r_jerk))
+        else:
+            self._build_paper()
+
+    def _build_timeline(self):
+        """Phases, swings, ZMP windows and way-points from ``self.footsteps`` (timing fixed)."""
+        pose = dict(self.initial_feet)
+        mid0 = self._mid0 = 0.5 * (pose["left"][0] + pose["right"][0])
         steps, n = self.footsteps, len(self.footsteps)
 
         # phases: (kind, t0, t1, step_index, contact, swing, zmp_from, zmp_to)
         self._swings = {"left": [], "right": []}  # (t0, t1, (p0, yaw0), (p1, yaw1))
+        self._swing_of_step = []  # step i -> (side, index in self._swings[side])
         sup = pose[_other(steps[0].side)][0] if n else mid0
         ph = [("start", 0.0, self.t_start, 0, "both", None, mid0, sup)]
         self._waypoints = [(0.0, mid0, 0.0)]  # (t, point, heading) for mode="paper"
@@ -197,6 +208,7 @@ class WalkingPattern:
             p_sup, yaw_sup = pose[_other(sw)]
             self._waypoints.append((t, p_sup, yaw_sup))
             ph.append(("single", t, t + self.t_single, i, _other(sw), sw, p_sup, p_sup))
+            self._swing_of_step.append((sw, len(self._swings[sw])))
             self._swings[sw].append((t, t + self.t_single, pose[sw], (st.position, st.yaw)))
             pose[sw] = (st.position.copy(), st.yaw)
             t += self.t_single
@@ -221,10 +233,6 @@ class WalkingPattern:
         self._lift = {s: [w[0] for w in self._swings[s]] for s in SIDES}
         self._lift_all = sorted(self._lift["left"] + self._lift["right"])
         self._touch_all = sorted(w[1] for s in SIDES for w in self._swings[s])
-        if mode == "preview":
-            self._build_preview(mid0[:2], float(preview_time), float(q_zmp), float(r_jerk))
-        else:
-            self._build_paper()
 
     # ------------------------------------------------------------------ phases
     def _phase_index(self, t):
@@ -271,8 +279,52 @@ class WalkingPattern:
         d = p1 - p0
         h = np.array([0.0, 0.0, self.step_height])
         dy = _wrap(y1 - y0)
-        return FootState(p0 + d * q + h * b, (d * dq + h * db) / T, (d * ddq + h * ddb) / T**2,
-                         y0 + dy * q, dy * dq / T, dy * ddq / T**2)
+        pos, vel, acc = p0 + d * q + h * b, (d * dq + h * db) / T, (d * ddq + h * ddb) / T**2
+        shifts = self._swing_shifts.get((side, i))
+        if shifts:
+            # a target moved at t_a by delta: the path is the old one plus delta m((t - t_a) / (t_b - t_a)),
+            # m the min-jerk 0 -> 1 (C2 at t_a); the nominal part above already ends at the new target
+            for t_a, t_b, delta in shifts:
+                m, dm, ddm = _minjerk(min(max((t - t_a) / (t_b - t_a), 0.0), 1.0)) if t >= t_a else (0.0, 0.0, 0.0)
+                Tm = t_b - t_a
+                pos[:2] += delta * (m - q)
+                vel[:2] += delta * (dm / Tm - dq / T)
+                acc[:2] += delta * (ddm / Tm**2 - ddq / T**2)
+        return FootState(pos, vel, acc, y0 + dy * q, dy * dq / T, dy * ddq / T**2)
+
+    # ------------------------------------------------------- step adaptation
+    def dcm(self, t) -> np.ndarray:
+        """Divergent component of motion of the reference, xi = c + c_d / omega (2,),
+        omega = sqrt(g / z_c)."""
+        c = self.com(t)
+        return c.pos[:2] + c.vel[:2] / np.sqrt(self.g / self.z_c)
+
+    def shift_footsteps(self, first, delta_xy, t):
+        """Move footstep ``first`` and every later one by ``delta_xy`` (2,) [m] in world, at time
+        ``t`` [s], timing unchanged. The swing of step ``first`` (if under way) bends smoothly
+        towards the new target over what is left of its horizontal motion; the ZMP reference
+        follows the new footsteps, and the CoM is re-planned from its reference state at t (so it
+        stays continuous). Needs ``mode="preview"``."""
+        if self.mode != "preview":
+            raise ValueError("shift_footsteps needs mode='preview' (the paper's CoM chain has no state to re-plan from)")
+        first = int(first)
+        if not 0 <= first < len(self.footsteps):
+            raise ValueError(f"footstep index {first} out of range 0..{len(self.footsteps) - 1}")
+        delta = np.asarray(delta_xy, dtype=float).reshape(2)
+        t = float(t)
+        d3 = np.array([delta[0], delta[1], 0.0])
+        for i in range(first, len(self.footsteps)):
+            st = self.footsteps[i]
+            self.footsteps[i] = Footstep(st.side, st.position + d3, st.yaw)
+        side, j = self._swing_of_step[first]
+        t0, t1 = self._swings[side][j][:2]
+        self._build_timeline()
+        t_h = t0 + self.swing_horizontal_fraction * (t1 - t0)  # end of the horizontal motion
+        if t >= t0:  # under way: bend the path (a swing not yet started just gets the new end)
+            if t >= t_h:
+                raise ValueError(f"step {first}'s foot no longer moves horizontally at t = {t:.3f} s")
+            self._swing_shifts.setdefault((side, j), []).append((t, t_h, delta))
+        self._simulate_preview(min(int(np.ceil(t / self.dt)), self._M))
 
     # -------------------------------------------------------------------- ZMP
     def _zmp_ref_xy(self, t):
@@ -315,16 +367,26 @@ class WalkingPattern:
         # tail sum_{j>N} f_j (reference assumed constant beyond the horizon)
         f[-1] += float((B.T @ np.linalg.solve(np.eye(3) - Ac_T, v))[0, 0]) / S
         M = int(np.ceil(self.duration / dt)) + N  # simulate past the end to settle
-        ref = self._zmp_ref_xy(np.arange(M + N + 1) * dt)  # (M+N+1, 2)
-        ff = np.stack([np.correlate(ref[1:, a], f, mode="valid")[:M] for a in range(2)], 1)
         X = np.zeros((M + 1, 3, 2))
         X[0, 0] = c0
-        U = np.zeros((M, 2))
-        for k in range(M):
-            U[k] = ff[k] - K @ X[k]
-            X[k + 1] = A @ X[k] + B @ U[k][None, :]
-        self._X, self._U, self._M = X, U, M
+        self._X, self._U, self._M = X, np.zeros((M, 2)), M
+        self._A, self._B = A, B
         self.gains = {"K": K, "f": f}
+        self._simulate_preview(0)
+
+    def _simulate_preview(self, k0):
+        """Run the preview tracker from sample ``k0`` (state ``_X[k0]`` kept) to the end, on the
+        current ZMP reference."""
+        dt, M, X, U = self.dt, self._M, self._X, self._U
+        K, f = self.gains["K"], self.gains["f"]
+        N = len(f)
+        ref = self._zmp_ref_xy(np.arange(k0, M + N + 1) * dt)  # samples k0 .. M+N
+        ff = np.stack([np.correlate(ref[1:, a], f, mode="valid")[:M - k0] for a in range(2)], 1)
+        A, B = self._A, self._B
+        Acl = A - B @ K[None, :]
+        for k in range(k0, M):  # x_{k+1} = (A - B K) x_k + B ff_k, u_k = ff_k - K x_k
+            X[k + 1] = Acl @ X[k] + B @ ff[k - k0][None, :]
+        U[k0:] = ff - np.einsum("i,kia->ka", K, X[k0:M])
 
     def _build_paper(self):
         wp = self._waypoints
@@ -343,16 +405,18 @@ class WalkingPattern:
                        + np.einsum("m,sa->sma", _HERMITE[2], pts[1:])
                        + np.einsum("m,sa->sma", _HERMITE[3], T * vel[1:]))
 
+    def _preview_xy(self, t, X, U):
+        tc = min(max(t, 0.0), self._M * self.dt)
+        k = min(int(tc / self.dt), self._M - 1)
+        tau = tc - k * self.dt
+        (c, v, a), u = X[k], U[k]
+        return (c + v * tau + a * tau**2 / 2 + u * tau**3 / 6, v + a * tau + u * tau**2 / 2, a + u * tau)
+
     def com(self, t) -> CoMState:
         """CoM position, velocity, acceleration (3,) at time t [s] (z constant)."""
         t = float(t)
         if self.mode == "preview":
-            tc = min(max(t, 0.0), self._M * self.dt)
-            k = min(int(tc / self.dt), self._M - 1)
-            tau = tc - k * self.dt
-            (c, v, a), u = self._X[k], self._U[k]
-            xy = (c + v * tau + a * tau**2 / 2 + u * tau**3 / 6,
-                  v + a * tau + u * tau**2 / 2, a + u * tau)
+            xy = self._preview_xy(t, self._X, self._U)
         else:
             ts = self._seg_t
             tc = min(max(t, ts[0]), ts[-1])
@@ -371,3 +435,141 @@ class WalkingPattern:
 
 
 GaitTimeline = WalkingPattern
+
+
+# ----------------------------------------------------------------------------- step adaptation
+def dcm_step_offset(xi_error, tau, omega, zmp_margin=(0.0, 0.0)) -> np.ndarray:
+    """How far to move the next footstep so the DCM lands at its nominal offset from it.
+
+    Linear inverted pendulum, xi = c + c_d / omega, xi_d = omega (xi - p): with the ZMP p on its
+    nominal path, a DCM error e = xi - xi_nom grows as e(t + tau) = e(t) exp(omega tau). The ankle
+    may move the ZMP by up to ``zmp_margin`` = (d_x, d_y) [m] per axis from its nominal place, which
+    holds an error |e| <= d and slows a larger one to d + (|e| - d) exp(omega tau); the step then
+    takes the rest, per axis
+
+        delta = sign(e) max(|e| - d, 0) exp(omega tau).
+
+    xi_error (2,) [m] in the frame the margins are given in (the support foot's), tau [s] the time
+    left to touch-down, omega [1/s]. With d = 0 this is the plain capture-point shift."""
+    e = np.asarray(xi_error, dtype=float).reshape(2)
+    d = np.asarray(zmp_margin, dtype=float).reshape(2)
+    if tau < 0.0 or omega <= 0.0 or np.any(d < 0.0):
+        raise ValueError(f"need tau >= 0, omega > 0, zmp_margin >= 0 (got {tau}, {omega}, {d.tolist()})")
+    return np.sign(e) * np.maximum(np.abs(e) - d, 0.0) * np.exp(omega * tau)
+
+
+@dataclass
+class StepLimits:
+    """Where a swing foot may land, in the support foot's frame (x along its heading, y to its
+    left) [m]: ``-max_backward <= x <= max_forward``, and the lateral distance on the swing foot's
+    own side ``min_width <= +-y <= max_width`` (+ for a left swing foot): ``min_width > 0`` keeps
+    the legs from crossing."""
+    max_forward: float
+    max_backward: float
+    min_width: float
+    max_width: float
+
+    def __post_init__(self):
+        if not (self.max_forward >= 0 and self.max_backward >= 0 and 0 < self.min_width <= self.max_width):
+            raise ValueError(f"inconsistent step limits {self}")
+
+    @classmethod
+    def for_pattern(cls, pattern) -> "StepLimits":
+        """Limits scaled to a pattern: forward 0.5 z_c, backward 0.3 z_c, width from 0.85 to
+        1 + 0.35 z_c / w of the initial foot separation w."""
+        (pl, yl), (pr, _) = pattern.initial_feet["left"], pattern.initial_feet["right"]
+        w = abs(float((pl - pr)[:2] @ np.array([-np.sin(yl), np.cos(yl)])))
+        return cls(0.5 * pattern.z_c, 0.3 * pattern.z_c, 0.85 * w, w + 0.35 * pattern.z_c)
+
+
+def clamp_footstep(target_xy, support_xy, support_yaw, side, limits: StepLimits) -> np.ndarray:
+    """``target_xy`` (2,) [m, world] clipped to ``limits`` around the support foot at ``support_xy``
+    with yaw ``support_yaw`` [rad], for a swing foot on ``side`` ("left"/"right")."""
+    if side not in SIDES:
+        raise ValueError(f"side must be 'left' or 'right', got {side!r}")
+    c, s = np.cos(support_yaw), np.sin(support_yaw)
+    R = np.array([[c, -s], [s, c]])
+    r = R.T @ (np.asarray(target_xy, dtype=float).reshape(2) - np.asarray(support_xy, dtype=float).reshape(2))
+    sgn = 1.0 if side == "left" else -1.0
+    r[0] = min(max(r[0], -limits.max_backward), limits.max_forward)
+    r[1] = sgn * min(max(sgn * r[1], limits.min_width), limits.max_width)
+    return np.asarray(support_xy, dtype=float).reshape(2) + R @ r
+
+
+class StepAdapter:
+    """DCM step adjustment on a :class:`WalkingPattern` (``mode="preview"``), from the measured
+    CoM state (capture-point stepping as in Englsberger et al. 2015, Khadiv et al. 2016, the
+    step adapter of Romualdi et al. 2022; position only, the timing is kept).
+
+    Call :meth:`update` at each control step with the measured CoM position and velocity.
+    During the single support of step k, while its swing foot still moves horizontally
+    (``min_time`` [s] or more before that motion ends), the DCM error against the plan as it
+    stood when the step began, rotated into the support foot's frame, gives the offset of
+    :func:`dcm_step_offset` (tau = time to the scheduled touch-down). The target (the planned
+    footstep + offset) is clipped by ``limits`` (:class:`StepLimits`; default
+    :meth:`StepLimits.for_pattern`); when it differs from the current one by more than
+    ``threshold`` [m], footstep k and all later ones move by the difference
+    (:meth:`WalkingPattern.shift_footsteps`: swing path, ZMP and CoM re-planned). ``events``
+    lists the shifts."""
+
+    def __init__(self, pattern, *, zmp_margin=(0.03, 0.02), limits: StepLimits | None = None,
+                 threshold: float = 0.01, min_time: float = 0.15):
+        if pattern.mode != "preview":
+            raise ValueError("StepAdapter needs a pattern with mode='preview'")
+        self.pattern = pattern
+        self.omega = float(np.sqrt(pattern.g / pattern.z_c))
+        self.zmp_margin = np.asarray(zmp_margin, dtype=float).reshape(2)
+        if np.any(self.zmp_margin < 0):
+            raise ValueError(f"zmp_margin must be >= 0, got {self.zmp_margin.tolist()}")
+        self.limits = limits if limits is not None else StepLimits.for_pattern(pattern)
+        self.threshold, self.min_time = float(threshold), float(min_time)
+        self.events: list[dict] = []
+        self._step = None  # (index, reference X, U, planned footstep xy, support xy, support yaw)
+
+    def _begin_step(self, k, t):
+        pat = self.pattern
+        side, j = pat._swing_of_step[k]
+        support = pat._phases[pat._phase_index(t)]
+        sup_xy = support[6][:2].copy()
+        sup_yaw = pat.foot_pose(_other(side), t).yaw
+        self._step = (k, pat._X.copy(), pat._U.copy(), pat.footsteps[k].position[:2].copy(), sup_xy, sup_yaw)
+
+    def target(self, t, com, com_vel):
+        """(step index, adapted target xy (2,), offset before limits (2,)) at time t, or None
+        outside an adaptation window. Does not change the pattern."""
+        pat = self.pattern
+        t = float(t)
+        ph = pat.phase(t)
+        if ph.kind != "single":
+            return None
+        k = ph.step_index
+        side, j = pat._swing_of_step[k]
+        t0, t1 = pat._swings[side][j][:2]
+        if t0 + pat.swing_horizontal_fraction * (t1 - t0) - t < self.min_time:
+            return None
+        if self._step is None or self._step[0] != k:
+            self._begin_step(k, t)
+        _, X, U, planned, sup_xy, sup_yaw = self._step
+        c_ref, v_ref, _ = pat._preview_xy(t, X, U)
+        xi_ref = c_ref + v_ref / self.omega
+        xi = np.asarray(com, dtype=float)[:2] + np.asarray(com_vel, dtype=float)[:2] / self.omega
+        c, s = np.cos(sup_yaw), np.sin(sup_yaw)
+        R = np.array([[c, -s], [s, c]])
+        offset = R @ dcm_step_offset(R.T @ (xi - xi_ref), t1 - t, self.omega, self.zmp_margin)
+        return k, clamp_footstep(planned + offset, sup_xy, sup_yaw, side, self.limits), offset
+
+    def update(self, t, com, com_vel):
+        """Adapt the pattern to the measured CoM ``com`` (3,) [m] and ``com_vel`` (3,) [m/s] at
+        time t [s]; returns the event dict if a footstep moved, else None."""
+        tg = self.target(t, com, com_vel)
+        if tg is None:
+            return None
+        k, xy, offset = tg
+        current = self.pattern.footsteps[k].position[:2]
+        delta = xy - current
+        if float(np.hypot(*delta)) <= self.threshold:
+            return None
+        self.pattern.shift_footsteps(k, delta, t)
+        ev = {"t": float(t), "step": k, "delta": delta.tolist(), "target": xy.tolist(), "offset": offset.tolist()}
+        self.events.append(ev)
+        return ev

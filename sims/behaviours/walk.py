@@ -24,7 +24,7 @@ import wbc
 from contacts import foot_contact
 from tasks import ComTask, FootMomentTask, FootShearTask, FrameOrientationTask, FramePoseTask, PostureTask
 
-from ..gait import WalkingPattern, plan_footsteps
+from ..gait import StepAdapter, WalkingPattern, plan_footsteps
 from .base import Behaviour
 from .stand import ENERGY_WEIGHT, PELVIS_FRAME, TORSO_FRAME, arm_joints, leg_torso_joints
 
@@ -89,19 +89,21 @@ class Walk(Behaviour):
         parser.add_argument("--gait", default="preview", choices=["preview", "paper"],
                             help="CoM reference: ZMP preview control (default) or the paper's design")
         parser.add_argument("--mu", type=float, default=0.7, help="friction coefficient assumed by the controller")
+        parser.add_argument("--no-step-adaptation", dest="step_adaptation", action="store_false",
+                            help="keep the planned footsteps whatever the measured DCM (sims.gait.StepAdapter)")
 
     @classmethod
     def from_args(cls, robot, args):
         return cls(robot, steps=args.steps, step_length=args.step_length, step_width=args.step_width, turn_deg=args.turn,
                    t_single=args.t_single, t_double=args.t_double, step_height=args.step_height, gait=args.gait,
-                   controller=args.controller, solver=args.solver, mu=args.mu)
+                   controller=args.controller, solver=args.solver, mu=args.mu, step_adaptation=args.step_adaptation)
 
     def __init__(self, robot, *, steps: int = 10, step_length: float | None = None, step_width: float | None = None,
                  turn_deg: float = 0.0, t_single: float | None = None, t_double: float | None = None,
                  step_height: float | None = None, gait: str = "preview", controller: str = "qp",
                  solver: str = "proxsuite", mu: float = 0.7, ramp_out_s: float = 0.1, ramp_in_s: float = 0.08,
                  touchdown_n: float = 15.0, energy_weight: float = ENERGY_WEIGHT, landing_gain_ratio: float = 0.3,
-                 landing_depth: float = 0.01):
+                 landing_depth: float = 0.01, step_adaptation: bool = True):
         super().__init__(robot)
         if controller != "qp":
             raise wbc.WbcError(f"{self.name} needs the QP controller (contact transitions and soft tasks)")
@@ -133,6 +135,10 @@ class Walk(Behaviour):
                                       z_c=robot.com[2] - feet["left"].translation[2],
                                       t_single=p["t_single"], t_double=p["t_double"], step_height=p["step_height"], mode=gait,
                                       swing_horizontal_fraction=0.8)
+        self.footsteps = self.pattern.footsteps  # one list: the step adapter moves the footsteps in it
+        # moves the next footsteps where the measured DCM needs them (preview CoM only: it re-plans from its state)
+        self.adapter = StepAdapter(self.pattern) if step_adaptation and gait == "preview" else None
+        self.params["step_adaptation"] = self.adapter is not None
         self.duration = self.pattern.duration + 1.0
         g = {k: {**v, **ROBOT_GAINS.get(robot.name, {}).get(k, {})} for k, v in WALK_GAINS.items()}
         self.gains = g
@@ -178,6 +184,8 @@ class Walk(Behaviour):
     def update(self, t, q, v, plant) -> None:
         robot, pat, ctrl = self.robot, self.pattern, self.controller
         robot.update(q, v)
+        if self.adapter is not None:
+            self.adapter.update(t, robot.com, robot.data.vcom[0])
         ph = pat.phase(t)
         for side in ("left", "right"):
             st = self.state[side]
@@ -278,6 +286,7 @@ class Walk(Behaviour):
         m["steps_planned"] = len(self.footsteps)
         m["touchdown_error_m"] = max((td["error_m"] for td in self.touchdowns), default=None)
         m["touchdowns"] = self.touchdowns
+        m["step_adaptations"] = self.adapter.events if self.adapter is not None else None
         m["gait"] = self.params
         return m
 
