@@ -524,7 +524,15 @@ class StepAdapter:
         self.limits = limits if limits is not None else StepLimits.for_pattern(pattern)
         self.threshold, self.min_time = float(threshold), float(min_time)
         self.events: list[dict] = []
-        self._step = None  # (index, reference X, U, planned footstep xy, support xy, support yaw)
+        self._step = None  # (index, reference X, U, planned footstep xy, support xy, support yaw, cos, sin)
+        self._shifted_in_step = None  # the step index the last shift moved
+        self._margin = tuple(self.zmp_margin.tolist())
+        # adaptation windows (lift-off, latest time, step, touch-down): the timing never changes
+        self._windows = []
+        for k, (side, j) in enumerate(pattern._swing_of_step):
+            t0, t1 = pattern._swings[side][j][:2]
+            self._windows.append((t0, t0 + pattern.swing_horizontal_fraction * (t1 - t0) - self.min_time, k, t1))
+        self._win_t0 = [w[0] for w in self._windows]
 
     def _begin_step(self, k, t):
         pat = self.pattern
@@ -532,44 +540,72 @@ class StepAdapter:
         support = pat._phases[pat._phase_index(t)]
         sup_xy = support[6][:2].copy()
         sup_yaw = pat.foot_pose(_other(side), t).yaw
-        self._step = (k, pat._X.copy(), pat._U.copy(), pat.footsteps[k].position[:2].copy(), sup_xy, sup_yaw)
+        self._step = (k, pat._X.copy(), pat._U.copy(), pat.footsteps[k].position[:2].copy(), sup_xy, sup_yaw,
+                      float(np.cos(sup_yaw)), float(np.sin(sup_yaw)))
+
+    def _window(self, t):
+        """(step index, touch-down time) if t is in a step's adaptation window, else None."""
+        i = bisect.bisect_right(self._win_t0, t) - 1
+        if i < 0 or t > self._windows[i][1]:
+            return None
+        return self._windows[i][2], self._windows[i][3]
+
+    def _offset(self, t, com, com_vel):
+        """(step index, offset (2,) world, or None when it is zero) in a window; None outside."""
+        w = self._window(t)
+        if w is None:
+            return None
+        k, t_touch = w
+        if self._step is None or self._step[0] != k:
+            self._begin_step(k, t)
+        _, X, U, _, _, _, c, s = self._step
+        dt, om = self.pattern.dt, self.omega
+        tc = min(max(t, 0.0), self.pattern._M * dt)
+        i = min(int(tc / dt), self.pattern._M - 1)
+        tau = tc - i * dt
+        (cx, cy), (vx, vy), (ax, ay) = X[i].tolist()
+        ux, uy = U[i].tolist()
+        # DCM error against the step's reference, floats (this runs at every control step)
+        ex = com[0] + com_vel[0] / om - (cx + vx * tau + ax * tau**2 / 2 + ux * tau**3 / 6
+                                         + (vx + ax * tau + ux * tau**2 / 2) / om)
+        ey = com[1] + com_vel[1] / om - (cy + vy * tau + ay * tau**2 / 2 + uy * tau**3 / 6
+                                         + (vy + ay * tau + uy * tau**2 / 2) / om)
+        e_sx, e_sy = c * ex + s * ey, -s * ex + c * ey  # in the support foot's frame
+        dx, dy = self._margin
+        if abs(e_sx) <= dx and abs(e_sy) <= dy:
+            return k, None
+        off = dcm_step_offset((e_sx, e_sy), t_touch - t, om, self.zmp_margin)
+        return k, np.array([c * off[0] - s * off[1], s * off[0] + c * off[1]])
 
     def target(self, t, com, com_vel):
         """(step index, adapted target xy (2,), offset before limits (2,)) at time t, or None
         outside an adaptation window. Does not change the pattern."""
-        pat = self.pattern
-        t = float(t)
-        ph = pat.phase(t)
-        if ph.kind != "single":
+        r = self._offset(float(t), com, com_vel)
+        if r is None:
             return None
-        k = ph.step_index
-        side, j = pat._swing_of_step[k]
-        t0, t1 = pat._swings[side][j][:2]
-        if t0 + pat.swing_horizontal_fraction * (t1 - t0) - t < self.min_time:
-            return None
-        if self._step is None or self._step[0] != k:
-            self._begin_step(k, t)
-        _, X, U, planned, sup_xy, sup_yaw = self._step
-        c_ref, v_ref, _ = pat._preview_xy(t, X, U)
-        xi_ref = c_ref + v_ref / self.omega
-        xi = np.asarray(com, dtype=float)[:2] + np.asarray(com_vel, dtype=float)[:2] / self.omega
-        c, s = np.cos(sup_yaw), np.sin(sup_yaw)
-        R = np.array([[c, -s], [s, c]])
-        offset = R @ dcm_step_offset(R.T @ (xi - xi_ref), t1 - t, self.omega, self.zmp_margin)
+        k, offset = r
+        _, _, _, planned, sup_xy, sup_yaw = self._step[:6]
+        side = self.pattern._swing_of_step[k][0]
+        if offset is None:
+            offset = np.zeros(2)
         return k, clamp_footstep(planned + offset, sup_xy, sup_yaw, side, self.limits), offset
 
     def update(self, t, com, com_vel):
         """Adapt the pattern to the measured CoM ``com`` (3,) [m] and ``com_vel`` (3,) [m/s] at
         time t [s]; returns the event dict if a footstep moved, else None."""
-        tg = self.target(t, com, com_vel)
-        if tg is None:
+        t = float(t)
+        r = self._offset(t, com, com_vel)
+        if r is None:
             return None
-        k, xy, offset = tg
+        if r[1] is None and self._shifted_in_step != r[0]:
+            return None  # the usual case: no error beyond the margins, nothing moved in this step
+        k, xy, offset = self.target(t, com, com_vel)
         current = self.pattern.footsteps[k].position[:2]
         delta = xy - current
         if float(np.hypot(*delta)) <= self.threshold:
             return None
         self.pattern.shift_footsteps(k, delta, t)
+        self._shifted_in_step = k
         ev = {"t": float(t), "step": k, "delta": delta.tolist(), "target": xy.tolist(), "offset": offset.tolist()}
         self.events.append(ev)
         return ev
