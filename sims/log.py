@@ -60,7 +60,7 @@ class RunLog:
         r["relaxed"].append(bool(st.relaxed))
         r["qp_direct"].append(st.qp_status in DIRECT_STATUSES)
         r["ctrl_us"].append(st.timings_us.get("total", np.nan))
-        r["min_margin"].append(st.min_contact_margin())
+        residuals = self._residuals_now(st)
         if st.fallback:
             self.failures.append((float(t), st.message))
         active = {c.frame: c for c in beh.controller.contacts}
@@ -82,7 +82,6 @@ class RunLog:
             self._masks = [plant.link_mask(frame) for _, frame, _, _ in self._tracked_rows]
             self._body = plant.body
         keys = self._res_keys
-        residuals = st.task_residuals
         for name, val in residuals.items():
             key = keys.get(name)
             if key is None:
@@ -96,6 +95,40 @@ class RunLog:
                     r[key].append(np.nan)
         for key, val in beh.extra_log(t).items():
             r[key].append(np.asarray(val, dtype=float))
+
+    def _residuals_now(self, st) -> dict:
+        """The step's task residuals; its smallest contact margin is kept for :meth:`finish`.
+
+        A status from :func:`wbc.result.fast_report` holds its diagnostics pending: the margins
+        need only the step's force blocks and bounds (copies, kept here and evaluated after the
+        run, the same function on the same numbers), the residuals the step's problem (evaluated
+        now). The status is left pending as it was, so a later reader still gets its values. A
+        status in any other form is read directly."""
+        pend = getattr(st, "_pending", None)
+        if isinstance(pend, tuple) and len(pend) == 3:
+            st._pending = (pend[0], pend[1], ())  # residuals only
+            residuals = dict(st.task_residuals)
+            st._pending = pend
+            self.rows["min_margin"].append(pend[2])
+        else:
+            residuals = st.task_residuals
+            self.rows["min_margin"].append(st.min_contact_margin())
+        return residuals
+
+    def _min_margins(self) -> None:
+        """``min_margin``: per step, the smallest contact margin but friction use (as
+        ``ControlStatus.min_contact_margin``), from the blocks :meth:`_residuals_now` kept."""
+        from wbc.result import contact_margins
+
+        out = []
+        for m in self.rows["min_margin"]:
+            if isinstance(m, list):
+                vals = [v for c, blk, consts, bounds in m
+                        for k, v in (contact_margins(c, blk, consts, bounds) if consts is not None else bounds).items()
+                        if k != "friction_use"]
+                m = min(vals) if vals else float("inf")
+            out.append(m)
+        self.rows["min_margin"] = out
 
     def _tracked(self, beh, robot):
         """(name, frame, frame id, log keys) of the tracked contacts, resolved once per list."""
@@ -129,6 +162,7 @@ class RunLog:
 
     def finish(self) -> None:
         self._measured_wrenches()
+        self._min_margins()
         n = len(self.rows["t"])
         self.data = {}
         for k, vals in self.rows.items():

@@ -52,6 +52,14 @@ def _run(case: dict) -> dict:
             "shifts": m.get("step_adaptations") or [], "max_foot_slip_m": m["max_foot_slip_m"]}
 
 
+def _largest_move(shifts) -> float:
+    """The largest distance a footstep ended from its original place: a shift of step s moves
+    footsteps s, s+1, ..., so footstep k moved by the sum of the shifts of steps <= k."""
+    steps = sorted({ev["step"] for ev in shifts})
+    return max((float(np.hypot(*sum((np.asarray(ev["delta"]) for ev in shifts if ev["step"] <= k), np.zeros(2))))
+                for k in steps), default=0.0)
+
+
 def _top_view(results, out: Path, z_c: float) -> None:
     import matplotlib
 
@@ -59,7 +67,7 @@ def _top_view(results, out: Path, z_c: float) -> None:
     import matplotlib.pyplot as plt
 
     omega = math.sqrt(9.81 / z_c)
-    fig, ax = plt.subplots(figsize=(9, 4.5))
+    fig, ax = plt.subplots(figsize=(10, 4.8))
     for r, colour in zip(results, ("tab:blue", "tab:red")):
         log = np.load(Path(r["out"]) / "log.npz")
         m = json.loads((Path(r["out"]) / "metrics.json").read_text())
@@ -72,22 +80,35 @@ def _top_view(results, out: Path, z_c: float) -> None:
         for td in m["touchdowns"]:
             ax.plot(*td["position"][:2], marker="s", ms=9, mfc="none", mec=colour)
         for ev in r["shifts"]:
-            ax.plot(*ev["target"], marker="x", color=colour, ms=6)
+            ax.plot(*ev["target"], marker="x", color=colour, ms=4, alpha=0.4)
         if r["adapt"]:  # the push: an arrow from the CoM when it starts, 0.01 m per N·s
             k = int(np.searchsorted(t, r["push_start_s"]))
             a = math.radians(r["direction"])
             ax.annotate("", xy=c[k] + 0.01 * r["impulse"] * np.array([math.cos(a), math.sin(a)]), xytext=c[k],
                         arrowprops={"arrowstyle": "->", "color": "k"})
-    ax.set_aspect("equal")
+    ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     a = results[0]
-    ax.set_title(f"walk, push {a['impulse']:g} N·s toward {a['direction']:g}° in single support: "
-                 "squares = touch-downs, x = adapted targets")
-    ax.legend(fontsize=7, loc="best")
+    ax.set_title(f"push {a['impulse']:g} N·s toward {a['direction']:g}° at {a['push_start_s']:.2f} s (arrow); "
+                 "squares: touch-downs, x: the adapter's targets", fontsize=9)
+    ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.15), ncol=2)
     fig.tight_layout()
     fig.savefig(out / "step_adaptation.png", dpi=110)
     plt.close(fig)
+
+
+def _table(results, impulses, directions) -> list[str]:
+    rows = ["| impulse [N·s] | direction [°] | adaptation on | fixed footsteps | largest footstep move [m] |",
+            "|---|---|---|---|---|"]
+    for imp in impulses:
+        for d in directions:
+            on, off = (next(r for r in results if r["impulse"] == imp and r["direction"] == d and r["adapt"] is x)
+                       for x in (True, False))
+            shift = _largest_move(on["shifts"])
+            rows.append(f"| {imp:g} | {d:g} | {'fell' if on['fell'] else 'walked'} | "
+                        f"{'fell' if off['fell'] else 'walked'} | {shift:.3f} |")
+    return rows
 
 
 def main(argv=None) -> int:
@@ -100,6 +121,7 @@ def main(argv=None) -> int:
     p.add_argument("--directions", default="0,90,180,270", help="degrees, 0 = +x (forward), 90 = +y (left)")
     p.add_argument("--figure", default=None, help="IMPULSE,DIRECTION of the figure's case (default: the largest, 90)")
     p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--replot", action="store_true", help="only redraw the figure from DIR's runs (for --figure)")
     p.add_argument("--out", type=Path, required=True)
     a = p.parse_args(argv)
     try:
@@ -109,6 +131,18 @@ def main(argv=None) -> int:
     except ValueError:
         print("error: --impulses, --directions and --figure take comma-separated numbers", file=sys.stderr)
         return 2
+    if a.replot:
+        results = json.loads((a.out / "metrics.json").read_text())["cases"]
+        pair = sorted((r for r in results if (r["impulse"], r["direction"]) == fig_case), key=lambda r: not r["adapt"])
+        if len(pair) != 2:
+            print(f"error: no runs of {fig_case} in {a.out}/metrics.json", file=sys.stderr)
+            return 2
+        _top_view(pair, a.out, float(np.load(Path(pair[0]["out"]) / "log.npz")["com"][0, 2]))
+        rows = _table(results, sorted({r["impulse"] for r in results}), sorted({r["direction"] for r in results}))
+        (a.out / "step_adaptation_table.md").write_text("\n".join(rows) + "\n")
+        print("\n".join(rows))
+        print(f"figure in {a.out}/step_adaptation.png")
+        return 0
     start = _push_start(a.robot, a.steps, a.step_index, a.lead)
     link = TORSO_LINK.get(a.robot, "torso_link")
     cases = []
@@ -130,14 +164,7 @@ def main(argv=None) -> int:
             print(f"  [{len(results)}/{len(cases)}] {r['impulse']:g} N·s toward {r['direction']:g}°, "
                   f"{'adaptation' if r['adapt'] else 'fixed    '}: {'FELL' if r['fell'] else 'walked'} "
                   f"({r['steps']} steps, {len(r['shifts'])} shifts, {r['wall_s']:.0f} s)", file=sys.stderr, flush=True)
-    rows = ["| impulse [N·s] | direction [°] | adaptation on | fixed footsteps | largest shift [m] |", "|---|---|---|---|---|"]
-    for imp in impulses:
-        for d in directions:
-            on, off = (next(r for r in results if r["impulse"] == imp and r["direction"] == d and r["adapt"] is x)
-                       for x in (True, False))
-            shift = max((math.hypot(*ev["offset"]) for ev in on["shifts"]), default=0.0)
-            rows.append(f"| {imp:g} | {d:g} | {'fell' if on['fell'] else 'walked'} | "
-                        f"{'fell' if off['fell'] else 'walked'} | {shift:.3f} |")
+    rows = _table(results, impulses, directions)
     (a.out / "step_adaptation_table.md").write_text("\n".join(rows) + "\n")
     summary = {"robot": a.robot, "steps": a.steps, "push_start_s": start, "push_duration_s": 0.1, "cases": results,
                "held_with_adaptation": sum(not r["fell"] for r in results if r["adapt"]),

@@ -151,3 +151,38 @@ def test_bad_inputs():
         clamp_footstep([0, 0], [0, 0], 0.0, "middle", StepLimits.for_pattern(pat))
     with pytest.raises(ValueError, match="zmp_margin"):
         dcm_step_offset([0.1, 0.0], 0.3, OMEGA, (-0.01, 0.0))
+
+
+def test_the_walk_moves_its_footsteps_on_a_measured_push():
+    # Walk.update with a pushed state (the base moving sideways at 0.3 m/s in single support):
+    # the walk's footstep list and swing target follow the adapter; off with step_adaptation=False
+    import wbc
+    from sims.behaviours.walk import Walk
+
+    class NoContact:
+        def contact_wrench(self, frame, placement):
+            return np.zeros(6)
+
+    robot = wbc.load_robot("talos")
+    walks = {on: Walk(robot, steps=3, step_adaptation=on) for on in (True, False)}
+    assert walks[False].adapter is None
+    for on, w in walks.items():
+        w.controller_dt = 1e-3
+        q, v = w.initial_state()
+        planned = [s.position.copy() for s in w.footsteps]
+        t = 1.05  # 0.05 s into step 0's single support (the right foot swings)
+        w.update(0.999, q, v, NoContact())
+        v = v.copy()
+        v[1] = -0.3  # the whole robot drifting toward the swing foot's side
+        w.update(t, q, v, NoContact())
+        moved = w.footsteps[0].position[:2] - planned[0][:2]
+        if on:
+            assert w.footsteps is w.pattern.footsteps and w.adapter.events
+            assert moved[1] < -0.05 and abs(moved[0]) < 0.05  # outward, by the LIP amount or the width limit
+            lim = w.adapter.limits
+            sup = w.pattern.initial_feet["left"][0][:2]
+            assert lim.min_width - 1e-9 <= sup[1] - w.footsteps[0].position[1] <= lim.max_width + 1e-9
+            np.testing.assert_allclose(w.pattern.foot_pose("right", w.pattern.phase(t).t_end).pos[:2],
+                                       w.footsteps[0].position[:2], atol=1e-12)
+        else:
+            np.testing.assert_array_equal(moved, 0.0)
