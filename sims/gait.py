@@ -230,6 +230,7 @@ class WalkingPattern:
         self._b0, self._b1 = self._t0.copy(), self._t1.copy()
         self._b0[0] += 0.5 * self.t_start
         self._b1[-1] -= 0.5 * self.t_end
+        self._zmp_rows = list(zip(self._b0.tolist(), self._b1.tolist(), self._zfrom.tolist(), self._zto.tolist()))
         self._lift = {s: [w[0] for w in self._swings[s]] for s in SIDES}
         self._lift_all = sorted(self._lift["left"] + self._lift["right"])
         self._touch_all = sorted(w[1] for s in SIDES for w in self._swings[s])
@@ -338,10 +339,10 @@ class WalkingPattern:
         """Reference ZMP (3,) on the ground at time t [s]."""
         t = float(t)  # one time: plain floats (the array path costs ~10 NumPy calls on scalars)
         i = self._phase_index(t)
-        b0, b1 = float(self._b0[i]), float(self._b1[i])
-        q = _minjerk(min(max((t - b0) / max(b1 - b0, 1e-12), 0.0), 1.0))[0]
-        z0, z1 = self._zfrom[i], self._zto[i]
-        return np.array([z0[0] + (z1[0] - z0[0]) * q, z0[1] + (z1[1] - z0[1]) * q, self.z_ground])
+        b0, b1, (x0, y0), (x1, y1) = self._zmp_rows[i]
+        s = min(max((t - b0) / max(b1 - b0, 1e-12), 0.0), 1.0)
+        q = s**3 * (10 - 15 * s + 6 * s**2)
+        return np.array([x0 + (x1 - x0) * q, y0 + (y1 - y0) * q, self.z_ground])
 
     def zmp(self, t):
         """Cart-table ZMP (3,) of the generated CoM: p = c - z_c/g c_dd."""
@@ -406,17 +407,24 @@ class WalkingPattern:
                        + np.einsum("m,sa->sma", _HERMITE[3], T * vel[1:]))
 
     def _preview_xy(self, t, X, U):
+        """((cx, cy), (vx, vy), (ax, ay)) at t of the piecewise-constant-jerk samples X, U, in floats
+        (the per-step call: NumPy on 2-vectors costs ~1 µs an operation)."""
         tc = min(max(t, 0.0), self._M * self.dt)
         k = min(int(tc / self.dt), self._M - 1)
         tau = tc - k * self.dt
-        (c, v, a), u = X[k], U[k]
-        return (c + v * tau + a * tau**2 / 2 + u * tau**3 / 6, v + a * tau + u * tau**2 / 2, a + u * tau)
+        (cx, cy), (vx, vy), (ax, ay) = X[k].tolist()
+        ux, uy = U[k].tolist()
+        h2, h3 = tau * tau / 2, tau**3 / 6
+        return ((cx + vx * tau + ax * h2 + ux * h3, cy + vy * tau + ay * h2 + uy * h3),
+                (vx + ax * tau + ux * h2, vy + ay * tau + uy * h2), (ax + ux * tau, ay + uy * tau))
 
     def com(self, t) -> CoMState:
         """CoM position, velocity, acceleration (3,) at time t [s] (z constant)."""
         t = float(t)
         if self.mode == "preview":
-            xy = self._preview_xy(t, self._X, self._U)
+            (cx, cy), (vx, vy), (ax, ay) = self._preview_xy(t, self._X, self._U)
+            z = self.z_ground + self.z_c
+            return CoMState(np.array([cx, cy, z]), np.array([vx, vy, 0.0]), np.array([ax, ay, 0.0]))
         else:
             ts = self._seg_t
             tc = min(max(t, ts[0]), ts[-1])
