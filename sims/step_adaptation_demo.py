@@ -33,7 +33,7 @@ def _push_start(robot: str, steps: int, k: int, lead: float) -> float:
 
     d = WALK_DEFAULTS.get(robot, WALK_DEFAULTS["talos"])
     if not 0 <= k < steps:
-        raise SystemExit(f"error: --step-index {k} must be in 0..{steps - 1}")
+        raise ValueError(f"--step-index {k} must be in 0..{steps - 1}")
     return 1.0 + k * (d["t_single"] + d["t_double"]) + lead  # the walk's start phase lasts 1 s
 
 
@@ -132,6 +132,9 @@ def main(argv=None) -> int:
         print("error: --impulses, --directions and --figure take comma-separated numbers", file=sys.stderr)
         return 2
     if a.replot:
+        if not (a.out / "metrics.json").is_file():
+            print(f"error: no {a.out}/metrics.json to replot (run the cases first)", file=sys.stderr)
+            return 2
         results = json.loads((a.out / "metrics.json").read_text())["cases"]
         pair = sorted((r for r in results if (r["impulse"], r["direction"]) == fig_case), key=lambda r: not r["adapt"])
         if len(pair) != 2:
@@ -143,7 +146,11 @@ def main(argv=None) -> int:
         print("\n".join(rows))
         print(f"figure in {a.out}/step_adaptation.png")
         return 0
-    start = _push_start(a.robot, a.steps, a.step_index, a.lead)
+    try:
+        start = _push_start(a.robot, a.steps, a.step_index, a.lead)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     link = TORSO_LINK.get(a.robot, "torso_link")
     cases = []
     for imp in impulses:

@@ -186,3 +186,17 @@ def test_the_walk_moves_its_footsteps_on_a_measured_push():
                                        w.footsteps[0].position[:2], atol=1e-12)
         else:
             np.testing.assert_array_equal(moved, 0.0)
+
+
+def test_push_demo_counts_moves_and_rejects_bad_arguments(tmp_path, capsys):
+    from sims.step_adaptation_demo import _largest_move, main
+
+    # step 1 moved twice (+5 cm, then back 2 cm), step 3 once more: footstep 3 carries all three
+    shifts = [{"step": 1, "delta": [0.05, 0.0]}, {"step": 1, "delta": [-0.02, 0.0]}, {"step": 3, "delta": [0.0, 0.04]}]
+    assert _largest_move(shifts) == pytest.approx(0.05)
+    assert _largest_move([]) == 0.0
+    assert main(["--out", str(tmp_path), "--steps", "4", "--step-index", "4"]) == 2
+    assert "--step-index 4" in capsys.readouterr().err
+    assert main(["--out", str(tmp_path), "--impulses", "a"]) == 2
+    assert main(["--out", str(tmp_path), "--replot"]) == 2
+    assert "no " in capsys.readouterr().err
