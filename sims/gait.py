@@ -148,6 +148,32 @@ class CoMState(NamedTuple):
     acc: np.ndarray
 
 
+def _quintic_to_rest(p0, v0, a0, p1, T, tau):
+    """p, p_d, p_dd at tau in [0, T] of the quintic from (p0, v0, a0) to (p1, 0, 0) over T
+    (scalars or arrays)."""
+    tau = min(max(tau, 0.0), T)
+    d = p1 - p0
+    c3 = (20 * d - 12 * v0 * T - 3 * a0 * T**2) / (2 * T**3)
+    c4 = (-30 * d + 16 * v0 * T + 3 * a0 * T**2) / (2 * T**4)
+    c5 = (12 * d - 6 * v0 * T - a0 * T**2) / (2 * T**5)
+    p = p0 + v0 * tau + a0 / 2 * tau**2 + c3 * tau**3 + c4 * tau**4 + c5 * tau**5
+    v = v0 + a0 * tau + 3 * c3 * tau**2 + 4 * c4 * tau**3 + 5 * c5 * tau**4
+    a = a0 + 6 * c3 * tau + 12 * c4 * tau**2 + 20 * c5 * tau**3
+    return p, v, a
+
+
+def _retimed_swing(retimed, t):
+    """A swing re-timed at t_a (see WalkingPattern.retime_step): quintics from its state then."""
+    t_a, t_h, t_b, s0, (p1, y1) = retimed
+    pos, vel, acc = np.empty(3), np.empty(3), np.empty(3)
+    for ax in range(2):
+        pos[ax], vel[ax], acc[ax] = _quintic_to_rest(s0.pos[ax], s0.vel[ax], s0.acc[ax], p1[ax], t_h - t_a, t - t_a)
+    pos[2], vel[2], acc[2] = _quintic_to_rest(s0.pos[2], s0.vel[2], s0.acc[2], p1[2], t_b - t_a, t - t_a)
+    y0 = s0.yaw
+    y, dy, ddy = _quintic_to_rest(y0, s0.yaw_rate, s0.yaw_acc, y0 + _wrap(y1 - y0), t_h - t_a, t - t_a)
+    return FootState(pos, vel, acc, y, dy, ddy)
+
+
 # quintic Hermite basis (coefficients of s^0..s^5) for p0, T v0, p1, T v1 (zero end accelerations)
 _HERMITE = np.array([[1, 0, 0, -10, 15, -6],
                      [0, 1, 0, -6, 8, -3],
@@ -184,6 +210,8 @@ class WalkingPattern:
         self.initial_feet = dict(pose)
         self.z_ground = 0.5 * (pose["left"][0][2] + pose["right"][0][2])
         self._swing_shifts = {}  # (side, swing index) -> [(t_from, t_to, delta_xy (2,))], see shift_footsteps
+        self._swing_retimed = {}  # (side, swing index) -> (t_a, t_h, t_b, start FootState, end pose), see retime_step
+        self._t_single_k = [self.t_single] * len(self.footsteps)  # per step (retime_step shortens one)
         self._build_timeline()
         if mode == "preview":
             self._build_preview(self._mid0[:2], float(preview_time), float(q_zmp), float(r_jerk))
@@ -207,11 +235,12 @@ class WalkingPattern:
             sw = st.side
             p_sup, yaw_sup = pose[_other(sw)]
             self._waypoints.append((t, p_sup, yaw_sup))
-            ph.append(("single", t, t + self.t_single, i, _other(sw), sw, p_sup, p_sup))
+            ts = self._t_single_k[i]
+            ph.append(("single", t, t + ts, i, _other(sw), sw, p_sup, p_sup))
             self._swing_of_step.append((sw, len(self._swings[sw])))
-            self._swings[sw].append((t, t + self.t_single, pose[sw], (st.position, st.yaw)))
+            self._swings[sw].append((t, t + ts, pose[sw], (st.position, st.yaw)))
             pose[sw] = (st.position.copy(), st.yaw)
-            t += self.t_single
+            t += ts
             if i < n - 1:
                 nxt = pose[_other(steps[i + 1].side)][0]
                 ph.append(("double", t, t + self.t_double, i + 1, "both", None, p_sup, nxt))
@@ -267,6 +296,9 @@ class WalkingPattern:
         t0, t1, (p0, y0), (p1, y1) = self._swings[side][i]
         if t >= t1:
             return FootState(p1.copy(), z3, z3.copy(), y1, 0.0, 0.0)
+        retimed = self._swing_retimed.get((side, i))
+        if retimed is not None and t >= retimed[0]:
+            return _retimed_swing(retimed, t)
         T = t1 - t0
         s = (t - t0) / T
         # horizontal motion and yaw over the first `swing_horizontal_fraction` of the swing,
@@ -322,9 +354,37 @@ class WalkingPattern:
         self._build_timeline()
         t_h = t0 + self.swing_horizontal_fraction * (t1 - t0)  # end of the horizontal motion
         if t >= t0:  # under way: bend the path (a swing not yet started just gets the new end)
+            if (side, j) in self._swing_retimed:
+                raise ValueError(f"step {first}'s swing was re-timed: its footstep is fixed")
             if t >= t_h:
                 raise ValueError(f"step {first}'s foot no longer moves horizontally at t = {t:.3f} s")
             self._swing_shifts.setdefault((side, j), []).append((t, t_h, delta))
+        self._simulate_preview(min(int(np.ceil(t / self.dt)), self._M))
+
+    def retime_step(self, k, t_touch, t):
+        """Move the touch-down of step ``k`` to ``t_touch`` [s], at time ``t`` [s] during its
+        swing (or before it): the phases after it move by the same amount. A swing under way
+        leaves its current state at t on quintics to the footstep (horizontal and yaw over the
+        ``swing_horizontal_fraction`` of the time left, height at the touch-down), so it stays
+        C2; the ZMP reference follows and the CoM is re-planned from t (as in
+        :meth:`shift_footsteps`). Needs ``mode="preview"``."""
+        if self.mode != "preview":
+            raise ValueError("retime_step needs mode='preview'")
+        k, t, t_touch = int(k), float(t), float(t_touch)
+        if not 0 <= k < len(self.footsteps):
+            raise ValueError(f"footstep index {k} out of range 0..{len(self.footsteps) - 1}")
+        side, j = self._swing_of_step[k]
+        t0, t1 = self._swings[side][j][:2]
+        if not (t < t_touch <= t1 and t0 < t_touch):
+            raise ValueError(f"cannot move step {k}'s touch-down to {t_touch:.3f} s at t = {t:.3f} s "
+                             f"(its swing {t0:.3f}-{t1:.3f} s; only earlier, after t)")
+        if t >= t0:
+            start = self.foot_pose(side, t)
+            st = self.footsteps[k]
+            self._swing_retimed[(side, j)] = (t, t + self.swing_horizontal_fraction * (t_touch - t), t_touch, start,
+                                              (st.position.copy(), st.yaw))
+        self._t_single_k[k] = t_touch - t0
+        self._build_timeline()  # a shorter walk: the preview horizon it was built with covers it
         self._simulate_preview(min(int(np.ceil(t / self.dt)), self._M))
 
     # -------------------------------------------------------------------- ZMP
@@ -521,7 +581,8 @@ class StepAdapter:
     lists the shifts."""
 
     def __init__(self, pattern, *, zmp_margin=(0.03, 0.02), limits: StepLimits | None = None,
-                 threshold: float = 0.01, min_time: float = 0.15):
+                 threshold: float = 0.01, min_time: float = 0.15, adapt_timing: bool = False,
+                 min_step_time: float = 0.25):
         if pattern.mode != "preview":
             raise ValueError("StepAdapter needs a pattern with mode='preview'")
         self.pattern = pattern
@@ -531,11 +592,17 @@ class StepAdapter:
             raise ValueError(f"zmp_margin must be >= 0, got {self.zmp_margin.tolist()}")
         self.limits = limits if limits is not None else StepLimits.for_pattern(pattern)
         self.threshold, self.min_time = float(threshold), float(min_time)
+        self.adapt_timing, self.min_step_time = bool(adapt_timing), float(min_step_time)
+        self._retimed_step = None
         self.events: list[dict] = []
         self._step = None  # (index, reference X, U, planned footstep xy, support xy, support yaw, cos, sin)
         self._shifted_in_step = None  # the step index the last shift moved
         self._margin = tuple(self.zmp_margin.tolist())
-        # adaptation windows (lift-off, latest time, step, touch-down): the timing never changes
+        self._build_windows()
+
+    def _build_windows(self):
+        """Adaptation windows (lift-off, latest time, step, touch-down), again after a retiming."""
+        pattern = self.pattern
         self._windows = []
         for k, (side, j) in enumerate(pattern._swing_of_step):
             t0, t1 = pattern._swings[side][j][:2]
@@ -605,15 +672,49 @@ class StepAdapter:
         r = self._offset(t, com, com_vel)
         if r is None:
             return None
-        if r[1] is None and self._shifted_in_step != r[0]:
+        if r[0] == self._retimed_step or (r[1] is None and self._shifted_in_step != r[0]):
             return None  # the usual case: no error beyond the margins, nothing moved in this step
         k, xy, offset = self.target(t, com, com_vel)
+        t_new = None
+        if self.adapt_timing and float(np.hypot(*(self._step[3] + offset - xy))) > self.threshold:
+            # the limits cut the step short: land earlier, where the DCM error is smaller
+            t_touch = self._window(t)[1]
+            tau = t_touch - t
+            room = self._room(offset)
+            tau_new = max(self.min_step_time, tau + np.log(room) / self.omega if room > 0 else -np.inf)
+            if tau_new < tau - 0.01:
+                t_new = t + tau_new
+                offset = offset * np.exp(self.omega * (tau_new - tau))
+                _, _, _, planned, sup_xy, sup_yaw = self._step[:6]
+                xy = clamp_footstep(planned + offset, sup_xy, sup_yaw, self.pattern._swing_of_step[k][0], self.limits)
         current = self.pattern.footsteps[k].position[:2]
         delta = xy - current
-        if float(np.hypot(*delta)) <= self.threshold:
+        if float(np.hypot(*delta)) <= self.threshold and t_new is None:
             return None
         self.pattern.shift_footsteps(k, delta, t)
         self._shifted_in_step = k
         ev = {"t": float(t), "step": k, "delta": delta.tolist(), "target": xy.tolist(), "offset": offset.tolist()}
+        if t_new is not None:
+            self.pattern.retime_step(k, t_new, t)
+            self._retimed_step = k
+            self._build_windows()
+            ev["touchdown"] = float(t_new)
         self.events.append(ev)
         return ev
+
+    def _room(self, offset) -> float:
+        """The largest s in [0, 1] with planned + s offset inside the limits (support frame)."""
+        _, _, _, planned, sup_xy, _, c, s = self._step
+        k = self._step[0]
+        side = self.pattern._swing_of_step[k][0]
+        px, py = planned - sup_xy
+        pr = (c * px + s * py, -s * px + c * py)
+        orr = (c * offset[0] + s * offset[1], -s * offset[0] + c * offset[1])
+        L = self.limits
+        lo_hi = ((-L.max_backward, L.max_forward),
+                 (L.min_width, L.max_width) if side == "left" else (-L.max_width, -L.min_width))
+        room = 1.0
+        for p, o, (lo, hi) in zip(pr, orr, lo_hi):
+            if abs(o) > 1e-12:
+                room = min(room, max(((hi if o > 0 else lo) - p) / o, 0.0))
+        return room

@@ -44,6 +44,8 @@ def _run(case: dict) -> dict:
             "--no-replay-timing", "--push", case["push"], "--out", case["out"]]
     if not case["adapt"]:
         argv.append("--no-step-adaptation")
+    elif case.get("step_timing"):
+        argv.append("--step-timing")
     t0 = time.perf_counter()
     rc = main(argv)
     m = json.loads((Path(case["out"]) / "metrics.json").read_text())
@@ -121,6 +123,7 @@ def main(argv=None) -> int:
     p.add_argument("--directions", default="0,90,180,270", help="degrees, 0 = +x (forward), 90 = +y (left)")
     p.add_argument("--figure", default=None, help="IMPULSE,DIRECTION of the figure's case (default: the largest, 90)")
     p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--step-timing", action="store_true", help="the adapted runs also adapt the step time (walk --step-timing)")
     p.add_argument("--replot", action="store_true", help="only redraw the figure from DIR's runs (for --figure)")
     p.add_argument("--out", type=Path, required=True)
     a = p.parse_args(argv)
@@ -160,7 +163,7 @@ def main(argv=None) -> int:
             for adapt in (True, False):
                 name = f"i{imp:g}_d{d:g}_{'adapt' if adapt else 'fixed'}"
                 cases.append({"robot": a.robot, "steps": a.steps, "impulse": imp, "direction": d, "adapt": adapt,
-                              "push_start_s": start,
+                              "push_start_s": start, "step_timing": a.step_timing,
                               "push": push, "out": str(a.out / "runs" / name)})
     a.out.mkdir(parents=True, exist_ok=True)
     results = []

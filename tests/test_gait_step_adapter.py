@@ -200,3 +200,56 @@ def test_push_demo_counts_moves_and_rejects_bad_arguments(tmp_path, capsys):
     assert main(["--out", str(tmp_path), "--impulses", "a"]) == 2
     assert main(["--out", str(tmp_path), "--replot"]) == 2
     assert "no " in capsys.readouterr().err
+
+
+def test_retime_step_keeps_the_references_continuous_and_shifts_the_rest():
+    pat, ref = _pattern(), _pattern()
+    t, k = 1.2, 0
+    side = pat.phase(t).swing_side
+    before = pat.foot_pose(side, t), pat.com(t)
+    pat.retime_step(k, 1.6, t)  # 0.2 s earlier than planned
+    after = pat.foot_pose(side, t), pat.com(t)
+    for x, y in zip(before[0][:3], after[0][:3]):
+        np.testing.assert_allclose(x, y, atol=1e-12)
+    np.testing.assert_allclose(before[1].pos, after[1].pos, atol=1e-12)
+    np.testing.assert_allclose(before[1].vel, after[1].vel, atol=1e-12)
+    end = pat.foot_pose(side, 1.6 - 1e-9)
+    np.testing.assert_allclose(end.pos, pat.footsteps[k].position, atol=1e-6)
+    np.testing.assert_allclose(end.vel, 0.0, atol=1e-5)
+    assert pat.duration == pytest.approx(ref.duration - 0.2)
+    assert pat.phase(1.61).kind == "double" and pat.phase(1.61).t_begin == pytest.approx(1.6)
+    assert pat.phase(1.61).t_end == pytest.approx(ref.phase(1.81).t_end - 0.2)
+    h = 1e-5
+    for tt in (1.25, 1.4, 1.55):  # the re-timed swing is smooth: finite differences match its velocity
+        fd = (pat.foot_pose(side, tt + h).pos - pat.foot_pose(side, tt - h).pos) / (2 * h)
+        np.testing.assert_allclose(fd, pat.foot_pose(side, tt).vel, atol=1e-5)
+    with pytest.raises(ValueError, match="only earlier"):
+        pat.retime_step(1, 10.0, 1.7)
+    with pytest.raises(ValueError, match="re-timed"):
+        pat.shift_footsteps(0, [0.02, 0.0], 1.3)
+
+
+def test_step_timing_lands_the_step_earlier_where_the_dcm_fits_the_limits():
+    # an outward push the width limit cannot take at the planned time: the step lands when the
+    # LIP offset dv/omega exp(omega tau') has shrunk to what the limit leaves
+    pat = _pattern()
+    lim = StepLimits(max_forward=0.5, max_backward=0.3, min_width=0.14, max_width=0.3)
+    ad = StepAdapter(pat, zmp_margin=(0.0, 0.0), limits=lim, adapt_timing=True, min_step_time=0.1)
+    t = 1.1  # step 0: the right foot swings (outward = -y), touch-down planned at 1.8
+    c = pat.com(t)
+    dv = 0.08
+    ev = ad.update(t, c.pos, c.vel - np.array([0.0, dv, 0.0]))
+    room = lim.max_width - 0.17  # from the planned width to the limit
+    tau_new = np.log(room / (dv / OMEGA)) / OMEGA
+    assert 0.1 < tau_new < 0.7
+    assert ev["touchdown"] == pytest.approx(t + tau_new, rel=1e-9)
+    np.testing.assert_allclose(ev["target"], [pat.footsteps[0].position[0], 0.085 - lim.max_width], atol=1e-9)
+    np.testing.assert_allclose(ev["offset"], [0.0, -room], atol=1e-9)  # fits exactly: not clipped
+    assert pat.phase(t + tau_new + 1e-6).kind == "double"
+    assert ad.update(t + 0.01, c.pos, c.vel - np.array([0.0, dv, 0.0])) is None  # the step is settled
+    # toward the support leg there is no room at all: the earliest landing, at the width limit
+    pat2 = _pattern()
+    ad2 = StepAdapter(pat2, zmp_margin=(0.0, 0.0), limits=lim, adapt_timing=True, min_step_time=0.3)
+    ev2 = ad2.update(t, c.pos, c.vel + np.array([0.0, dv, 0.0]))
+    assert ev2["touchdown"] == pytest.approx(t + 0.3)
+    assert pat2.footsteps[0].position[1] == pytest.approx(0.085 - lim.min_width)

@@ -91,19 +91,22 @@ class Walk(Behaviour):
         parser.add_argument("--mu", type=float, default=0.7, help="friction coefficient assumed by the controller")
         parser.add_argument("--no-step-adaptation", dest="step_adaptation", action="store_false",
                             help="keep the planned footsteps whatever the measured DCM (sims.gait.StepAdapter)")
+        parser.add_argument("--step-timing", action="store_true",
+                            help="the step adapter may also land a step earlier when the step limits cut it short")
 
     @classmethod
     def from_args(cls, robot, args):
         return cls(robot, steps=args.steps, step_length=args.step_length, step_width=args.step_width, turn_deg=args.turn,
                    t_single=args.t_single, t_double=args.t_double, step_height=args.step_height, gait=args.gait,
-                   controller=args.controller, solver=args.solver, mu=args.mu, step_adaptation=args.step_adaptation)
+                   controller=args.controller, solver=args.solver, mu=args.mu, step_adaptation=args.step_adaptation,
+                   step_timing=args.step_timing)
 
     def __init__(self, robot, *, steps: int = 10, step_length: float | None = None, step_width: float | None = None,
                  turn_deg: float = 0.0, t_single: float | None = None, t_double: float | None = None,
                  step_height: float | None = None, gait: str = "preview", controller: str = "qp",
                  solver: str = "proxsuite", mu: float = 0.7, ramp_out_s: float = 0.1, ramp_in_s: float = 0.08,
                  touchdown_n: float = 15.0, energy_weight: float = ENERGY_WEIGHT, landing_gain_ratio: float = 0.3,
-                 landing_depth: float = 0.01, step_adaptation: bool = True):
+                 landing_depth: float = 0.01, step_adaptation: bool = True, step_timing: bool = False):
         super().__init__(robot)
         if controller != "qp":
             raise wbc.WbcError(f"{self.name} needs the QP controller (contact transitions and soft tasks)")
@@ -137,7 +140,7 @@ class Walk(Behaviour):
                                       swing_horizontal_fraction=0.8)
         self.footsteps = self.pattern.footsteps  # one list: the step adapter moves the footsteps in it
         # moves the next footsteps where the measured DCM needs them (preview CoM only: it re-plans from its state)
-        self.adapter = StepAdapter(self.pattern) if step_adaptation and gait == "preview" else None
+        self.adapter = StepAdapter(self.pattern, adapt_timing=step_timing) if step_adaptation and gait == "preview" else None
         self.params["step_adaptation"] = self.adapter is not None
         self.duration = self.pattern.duration + 1.0
         g = {k: {**v, **ROBOT_GAINS.get(robot.name, {}).get(k, {})} for k, v in WALK_GAINS.items()}
