@@ -353,9 +353,11 @@ class WalkingPattern:
         t0, t1 = self._swings[side][j][:2]
         self._build_timeline()
         t_h = t0 + self.swing_horizontal_fraction * (t1 - t0)  # end of the horizontal motion
+        if (side, j) in self._swing_retimed and t >= self._swing_retimed[(side, j)][0]:
+            # a re-timed swing: quintics again from its state now to the moved footstep, same touch-down
+            self.retime_step(first, t1, t)
+            return
         if t >= t0:  # under way: bend the path (a swing not yet started just gets the new end)
-            if (side, j) in self._swing_retimed:
-                raise ValueError(f"step {first}'s swing was re-timed: its footstep is fixed")
             if t >= t_h:
                 raise ValueError(f"step {first}'s foot no longer moves horizontally at t = {t:.3f} s")
             self._swing_shifts.setdefault((side, j), []).append((t, t_h, delta))
@@ -672,7 +674,7 @@ class StepAdapter:
         r = self._offset(t, com, com_vel)
         if r is None:
             return None
-        if r[0] == self._retimed_step or (r[1] is None and self._shifted_in_step != r[0]):
+        if r[1] is None and self._shifted_in_step != r[0]:
             return None  # the usual case: no error beyond the margins, nothing moved in this step
         k, xy, offset = self.target(t, com, com_vel)
         t_new = None

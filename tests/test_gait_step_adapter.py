@@ -225,8 +225,14 @@ def test_retime_step_keeps_the_references_continuous_and_shifts_the_rest():
         np.testing.assert_allclose(fd, pat.foot_pose(side, tt).vel, atol=1e-5)
     with pytest.raises(ValueError, match="only earlier"):
         pat.retime_step(1, 10.0, 1.7)
-    with pytest.raises(ValueError, match="re-timed"):
-        pat.shift_footsteps(0, [0.02, 0.0], 1.3)
+    # a re-timed swing moved again: still continuous, still landing at its new time, on the new footstep
+    b = pat.foot_pose(side, 1.3)
+    pat.shift_footsteps(0, [0.03, -0.02], 1.3)
+    a = pat.foot_pose(side, 1.3)
+    for x, y in zip(b[:3], a[:3]):
+        np.testing.assert_allclose(x, y, atol=1e-12)
+    np.testing.assert_allclose(pat.foot_pose(side, 1.6 - 1e-9).pos, pat.footsteps[0].position, atol=1e-6)
+    np.testing.assert_allclose(pat.footsteps[0].position[:2] - ref.footsteps[0].position[:2], [0.03, -0.02], atol=1e-12)
 
 
 def test_step_timing_lands_the_step_earlier_where_the_dcm_fits_the_limits():
@@ -246,7 +252,10 @@ def test_step_timing_lands_the_step_earlier_where_the_dcm_fits_the_limits():
     np.testing.assert_allclose(ev["target"], [pat.footsteps[0].position[0], 0.085 - lim.max_width], atol=1e-9)
     np.testing.assert_allclose(ev["offset"], [0.0, -room], atol=1e-9)  # fits exactly: not clipped
     assert pat.phase(t + tau_new + 1e-6).kind == "double"
-    assert ad.update(t + 0.01, c.pos, c.vel - np.array([0.0, dv, 0.0])) is None  # the step is settled
+    # 10 ms later the error has grown as the LIP says: the new landing time and place still fit, nothing moves
+    c1 = _pattern().com(t + 0.01)  # the plan as it stood when the step began (the adapter's reference)
+    e1 = -dv / OMEGA * np.exp(OMEGA * 0.01)
+    assert ad.update(t + 0.01, c1.pos, c1.vel + np.array([0.0, OMEGA * e1, 0.0])) is None
     # toward the support leg there is no room at all: the earliest landing, at the width limit
     pat2 = _pattern()
     ad2 = StepAdapter(pat2, zmp_margin=(0.0, 0.0), limits=lim, adapt_timing=True, min_step_time=0.3)
