@@ -21,7 +21,7 @@ import wbc
 from contacts import foot_contact
 from tasks import ComTask, FootMomentTask, FootShearTask, FrameOrientationTask, FramePoseTask, PostureTask
 
-from ..gait import WalkingPattern, plan_footsteps
+from ..gait import StepAdapter, WalkingPattern, plan_footsteps
 from .common import (
     ENERGY_WEIGHT,
     SIDES,
@@ -91,7 +91,8 @@ class Stepping:
                  step_height: float | None = None, gait: str = "preview", controller: str = "qp",
                  solver: str = "proxsuite", mu: float = 0.7, ramp_out_s: float = 0.1, ramp_in_s: float = 0.08,
                  touchdown_n: float = 15.0, energy_weight: float = ENERGY_WEIGHT, landing_gain_ratio: float = 0.3,
-                 landing_depth: float = 0.01, name: str = "walk"):
+                 landing_depth: float = 0.01, step_adaptation: bool = False, step_timing: bool = False,
+                 name: str = "walk"):
         if controller != "qp":
             raise wbc.WbcError(f"{name} needs the QP controller (contact transitions and soft tasks)")
         self.robot = robot
@@ -110,6 +111,9 @@ class Stepping:
         self.com_ref = robot.com.copy()
         feet = {s: robot.frame_placement(robot.feet[s]) for s in SIDES}
         self._plan(feet, step_width, turn_deg, gait)
+        # moves the next footsteps where the measured DCM needs them (preview CoM only: it re-plans from its state)
+        self.adapter = StepAdapter(self.pattern, adapt_timing=step_timing) if step_adaptation and gait == "preview" else None
+        self.params["step_adaptation"] = self.adapter is not None
         self._build_tasks(q0, feet, mu)
         self.controller = wbc.QPController(robot, [self.contacts["left"], self.contacts["right"]],
                                            [self.com, *self.orientation_tasks, self.posture, self.arms,
@@ -134,6 +138,7 @@ class Stepping:
                                       z_c=self.robot.com[2] - feet["left"].translation[2],
                                       t_single=p["t_single"], t_double=p["t_double"], step_height=p["step_height"], mode=gait,
                                       swing_horizontal_fraction=0.8)
+        self.footsteps = self.pattern.footsteps  # one list: the step adapter moves the footsteps in it
         self.duration = self.pattern.duration + 1.0
 
     def _build_tasks(self, q0, feet, mu) -> None:
@@ -170,6 +175,8 @@ class Stepping:
     # ------------------------------------------------------------------ per step
     def update(self, t, plant) -> None:
         """References of every task at the gait's time ``t`` [s]; the contact transitions."""
+        if self.adapter is not None:
+            self.adapter.update(t, self.robot.com, self.robot.data.vcom[0])
         ph = self.pattern.phase(t)
         for side in SIDES:
             if self.state[side] == "stance":
@@ -288,6 +295,7 @@ class Stepping:
             "steps_planned": len(self.footsteps),
             "touchdown_error_m": max((td["error_m"] for td in self.touchdowns), default=None),
             "touchdowns": self.touchdowns,
+            "step_adaptations": self.adapter.events if self.adapter is not None else None,
             "gait": self.params,
         }
 
@@ -320,4 +328,9 @@ class GaitView:
     @property
     def yaw0(self):
         return self.gait.yaw0
+
+    @property
+    def adapter(self):
+        """The :class:`~sims.gait.StepAdapter` moving the footsteps, or None (the plan kept)."""
+        return self.gait.adapter
 

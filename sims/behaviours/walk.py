@@ -25,15 +25,21 @@ class Walk(GaitView, Behaviour):
     @classmethod
     def add_arguments(cls, parser) -> None:
         add_gait_arguments(parser)
+        parser.add_argument("--no-step-adaptation", dest="step_adaptation", action="store_false",
+                            help="keep the planned footsteps whatever the measured DCM (sims.gait.StepAdapter)")
+        parser.add_argument("--step-timing", action="store_true",
+                            help="the step adapter may also land a step earlier when the step limits cut it short")
 
     @classmethod
     def from_args(cls, robot, args):
-        return cls(robot, **gait_kwargs(args))
+        return cls(robot, step_adaptation=args.step_adaptation, step_timing=args.step_timing, **gait_kwargs(args))
 
-    def __init__(self, robot, **gait):
-        """``gait``: the keywords of :class:`~sims.behaviours.stepping.Stepping`."""
+    def __init__(self, robot, *, step_adaptation: bool = True, step_timing: bool = False, **gait):
+        """``step_adaptation``: footsteps moved from the measured DCM (:class:`sims.gait.StepAdapter`);
+        ``step_timing``: it may also land a step earlier; ``gait``: the keywords of
+        :class:`~sims.behaviours.stepping.Stepping`."""
         super().__init__(robot)
-        self.gait = Stepping(robot, name=self.name, **gait)
+        self.gait = Stepping(robot, name=self.name, step_adaptation=step_adaptation, step_timing=step_timing, **gait)
         self.controller = self.gait.controller
         self.duration = self.gait.duration
 
