@@ -46,7 +46,7 @@ class QPController(Controller):
         value the standing, walking, jumping and window behaviours are tuned at: with 1e-3
         Talos's QP swings the free arms as reaction wheels up to their torque limits and falls
         in single support; with 1 the tasks lag. The ladder keeps the 1e-3 it was designed at).
-    regularization : ε (shared with the closed form, see the module docstring).
+    regularization : ε (shared with the closed form, docs/controllers.md).
     torque_limits : (k,) |τ| bounds; default the URDF's; ``False`` disables.
     limits : a list of :mod:`wbc.limits` objects, each giving inequality rows on τ at every
         step: :class:`~wbc.limits.JointLimits` (q̈ bounds that stop the joints before their
@@ -71,7 +71,7 @@ class QPController(Controller):
         set (:func:`~wbc.solvers.active_set_solution`) before calling the back-end.
     regularization_scale : ``"energy"`` (default: ε relative to ηW, the closed form's objective)
         or ``"level"`` (ε relative to the level's whole Hessian: better conditioned, but it
-        competes with the soft tasks; see the module docstring).
+        competes with the soft tasks; docs/controllers.md).
 
     After :meth:`compute`: ``last_result`` (the :class:`ControlResult`), ``last_tau`` (the last
     torque that solved the QP) and, after a failed solve, ``last_failed_qp`` (the arrays of the
