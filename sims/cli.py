@@ -50,7 +50,7 @@ def _common(p: argparse.ArgumentParser, duration: float) -> None:
                    help="skip timing the benchmark's case (a) before and after the run (benchmark_case_a_us)")
     p.add_argument("--joint-limits", action=argparse.BooleanOptionalAction, default=None,
                    help="the QP's q̈ bounds that keep the joints inside their URDF limits "
-                        "(QPController(joint_limits=...); default: the behaviour's own, on for window)")
+                        "(wbc.JointLimits in QPController(limits=[...]); default: the behaviour's own, on for window)")
     p.add_argument("--warm-active-set", action=argparse.BooleanOptionalAction, default=None,
                    help="the QP answers an active step with its last active set before calling the back-end "
                         "(QPController(warm_active_set=...); default: the behaviour's own, off for ladder)")

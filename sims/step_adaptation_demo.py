@@ -29,9 +29,9 @@ from .perturb import push_spec
 
 
 def _push_start(robot: str, steps: int, k: int, lead: float) -> float:
-    from .behaviours.walk import WALK_DEFAULTS
+    from wbc.robots import load_description
 
-    d = WALK_DEFAULTS.get(robot, WALK_DEFAULTS["talos"])
+    d = load_description(robot).params("walk")  # the robot's gait timing (its description's [walk])
     if not 0 <= k < steps:
         raise ValueError(f"--step-index {k} must be in 0..{steps - 1}")
     return 1.0 + k * (d["t_single"] + d["t_double"]) + lead  # the walk's start phase lasts 1 s

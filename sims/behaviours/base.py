@@ -201,7 +201,7 @@ AT_LIMIT_RAD = 1e-3
 
 def joint_limit_metrics(robot, q_log) -> dict:
     """How the plant's joints used their URDF position limits (which PyBullet enforces; the
-    controller knows them only with ``joint_limits=True``): ``fraction_at_limit``, of the
+    controller knows them only with ``limits=[wbc.JointLimits()]``): ``fraction_at_limit``, of the
     control steps, with at least one actuated joint within :data:`AT_LIMIT_RAD` of a bound (or
     beyond); ``joints_at_limit``, that fraction per joint (the joints that reach one);
     ``max_beyond_rad``, the largest excursion past a bound (0 when none). A joint already at a
