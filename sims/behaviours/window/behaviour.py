@@ -1,10 +1,8 @@
-"""Walking while cleaning a window (§V-E, Fig. 9): hybrid motion/force control of a hand.
+"""The :class:`Window` behaviour (§V-E): the sponge, the cleaning hand's tasks and contact on top
+of the walk, the scene's glass, the clock (settle, reach, approach, press, wipe, walk, end) and
+the per-step hybrid position/force control of the hand.
 
-The walking part is :class:`~sims.behaviours.walk.Walk` unchanged; this behaviour adds the
-window, the cleaning hand (a sponge, a 1-D sliding normal contact with the glass's friction in
-its force model), the hybrid in-plane position / normal force tasks and a clock (settle, reach,
-compliant approach, press, wipe, walk). The design, the scene's geometry, the timeline and the
-metrics are in docs/behaviours.md, "Window cleaning: the design".
+The design, the timeline and the gains: docs/behaviours.md, "Window cleaning: the design".
 """
 
 from __future__ import annotations
@@ -17,18 +15,13 @@ import pinocchio as pin
 import wbc
 from contacts import NormalContact
 from tasks import AxisTask, ContactForceTask, FrameOrientationTask, FramePositionTask, PlanarPositionTask, PostureTask
-from wbc.ik import AxisTarget, FrameTarget, solve_ik
-from wbc.robot import WORLD_ALIGNED
 
-from ..gait import min_jerk
-from .base import Behaviour
-from .common import SIDES, arm_joints, contact_schedule, robot_params, set_pd_gains, smoothstep
-from .stepping import GaitView, Stepping, add_gait_arguments, gait_kwargs
-
-#: The cleaning task's geometry a robot's description gives in ``[window]`` (lengths in m;
-#: the IK seed of the right arm with the torso yaw first, and its mirror signs for the left).
-WINDOW_KEYS = ("tip_offset", "sponge_radius", "sponge_centre", "window_distance", "hand_ahead", "hand_height",
-               "torso_joint", "max_torso_yaw", "seed", "mirror")
+from ...gait import min_jerk
+from ..base import Behaviour
+from ..common import arm_joints, contact_schedule, robot_params, set_pd_gains, smoothstep
+from ..stepping import GaitView, Stepping, add_gait_arguments, gait_kwargs
+from .design import WINDOW_KEYS, arm_ik, place_window, square_to
+from .metrics import window_metrics
 
 #: Gains and weights of the cleaning hand (QP soft tasks; the walk's own tasks are unchanged).
 WINDOW_GAINS = {
@@ -47,69 +40,7 @@ PHASES = ("settle", "reach", "approach", "press", "wipe", "walk", "end")
 #: regularised: at the start of the wiping, the plant's friction is partly static).
 SLIP_EPS = 0.005
 
-#: The hand counts as loaded (for the friction-use statistic) above this normal force [N].
-LOADED = 5.0
 
-
-# ============================================================================ IK
-def arm_ik(robot, q_ref, joints, frame, position, normal, seeds, *, push=0.0, margins=0.35, max_yaw=None,
-           yaw_index=None):
-    """Design-time IK (the rest of the body at ``q_ref``, :func:`wbc.ik.solve_ik`): ``frame`` at
-    ``position`` with its z axis along ``normal``, over ``joints`` (an arm, optionally with a
-    torso joint), from each of ``seeds`` (the lowest cost wins); secondary terms keep the joints
-    ``margins`` rad away from their limits and the static torques (gravity + a push of ``push``
-    N along −normal) small relative to the torque limits; ``max_yaw`` softly bounds joint
-    ``yaw_index``. Returns (q, position error, axis error in degrees, max static torque / limit)."""
-    model = robot.model
-    data = model.createData()
-    fid = robot.frame_id(frame)
-    jid = [model.getJointId(j) for j in joints]
-    iq = np.array([model.joints[j].idx_q for j in jid])
-    iv = np.array([model.joints[j].idx_v for j in jid])
-    lo, hi = model.lowerPositionLimit[iq], model.upperPositionLimit[iq]
-    lim = np.array([robot.torque_limits[robot.actuated_joint_names.index(j)] for j in joints])
-    marg = np.broadcast_to(np.asarray(margins, float), lo.shape)
-    normal = np.asarray(normal, float)
-
-    def static_torque(q):
-        pin.computeJointJacobians(model, data, q)
-        pin.updateFramePlacements(model, data)
-        J = pin.getFrameJacobian(model, data, fid, WORLD_ALIGNED)[:3, iv]
-        return (pin.computeGeneralizedGravity(model, data, q)[iv] - J.T @ (push * normal)) / lim
-
-    def secondary(q):
-        x = q[iq]
-        m = np.minimum(x - lo, hi - x)
-        out = [np.maximum(0.0, marg - m) / marg, 0.5 * static_torque(q)]
-        if max_yaw is not None:
-            out.append([3.0 * max(0.0, abs(x[yaw_index]) - max_yaw)])
-        return np.concatenate(out)
-
-    targets = [FrameTarget.position(frame, position, weight=100.0), AxisTarget(frame, normal, weight=30.0)]
-    best = None
-    for s in seeds:
-        q0 = np.array(q_ref, dtype=float)
-        q0[iq] = np.clip(np.asarray(s, float), lo + 1e-6, hi - 1e-6)
-        q, res = solve_ik(robot, q0, targets, joints=joints, extra=secondary)
-        if best is None or res.cost < best[1].cost:
-            best = (q, res)
-    q, res = best
-    ang = float(np.degrees(res.residuals[frame][1]))
-    ratio = float(np.max(np.abs(static_torque(q))))
-    return q, res.residuals[frame][0], ang, ratio
-
-
-def _square(R, n):
-    """R turned by the smallest rotation that brings its z axis onto n."""
-    z = R[:, 2]
-    axis = np.cross(z, n)
-    s, c = np.linalg.norm(axis), float(z @ n)
-    if s < 1e-12:
-        return R.copy()
-    return pin.exp3(axis / s * math.atan2(s, c)) @ R
-
-
-# ============================================================================ behaviour
 class Window(GaitView, Behaviour):
     """Clean a window with one hand while standing, then while walking along it (§V-E)."""
 
@@ -206,22 +137,10 @@ class Window(GaitView, Behaviour):
             self.standoff = 0.0
         if not robot.model.existFrame(self.hand_frame):
             robot.add_frame(self.hand_frame, gripper, (0.0, 0.0, -tip))
-
     def _place_window(self, d, window_distance, hand_ahead, hand_height) -> None:
         """The glass plane beside the feet and the wiping circle's centre and first point."""
-        robot = self.robot
-        feet = [robot.frame_placement(robot.feet[s]).translation for s in SIDES]
-        mid = 0.5 * (feet[0] + feet[1])
-        sgn = -1.0 if self.side == "right" else 1.0  # the window's side in y
-        self.normal = np.array([0.0, -sgn, 0.0])  # out of the glass, into the robot
-        self.tangents = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
-        dist = d["window_distance"] if window_distance is None else float(window_distance)
-        self.window_y = float(mid[1] + sgn * dist)
-        self.ground_z = float(mid[2])
-        ahead = d["hand_ahead"] if hand_ahead is None else float(hand_ahead)
-        height = d["hand_height"] if hand_height is None else float(hand_height)
-        self.centre0 = np.array([mid[0] + ahead, self.window_y, self.ground_z + height])  # wiping centre on the glass
-        self.start_point = self.centre0 + self.radius * self.tangents[0]  # the circle's first point
+        (self.normal, self.tangents, self.window_y, self.ground_z, self.centre0,
+         self.start_point) = place_window(self.robot, self.side, self.radius, d, window_distance, hand_ahead, hand_height)
 
     def _design_arm(self, d, q0) -> None:
         """Design-time IK: the pre-contact and wiping-centre postures of the arm and chest yaw."""
@@ -247,7 +166,7 @@ class Window(GaitView, Behaviour):
         self.torso_yaw = float(self.q_centre[model.joints[model.getJointId(self.torso_joint)].idx_q])
         data = model.createData()
         pin.framesForwardKinematics(model, data, self.q_pre)
-        self.hand_R = _square(data.oMf[model.getFrameId(self.hand_frame)].rotation, self.normal)
+        self.hand_R = square_to(data.oMf[model.getFrameId(self.hand_frame)].rotation, self.normal)
         self._R0_walk = dict(self.gait.R0)  # the walk's orientation targets; the chest (and head) turn by torso_yaw
 
     def _build_hand(self, q0, joint_limits, friction_model, slip_from_reference, contact_damping) -> None:
@@ -501,108 +420,14 @@ class Window(GaitView, Behaviour):
         """Between the CoM and the window (the video's camera, see :meth:`setup_scene`)."""
         return self.robot.com.copy() - 0.2 * self.normal + np.array([0.0, 0.0, 0.1])
 
-    # ------------------------------------------------------------------ metrics
     def metrics(self, log, **kw) -> dict:
         m = super().metrics(log, **kw)
         m.update(self.gait.metrics(log))
-        hand = f"{self.side}_hand"
-        feet = [n for n, _ in self.tracked_contacts() if n.endswith("foot")]
-        m["max_friction_use"] = max(m["contacts"][n]["max_friction_use"] for n in feet)
-        m["min_normal_force_n"] = min((m["contacts"][n]["min_normal_force_n"] for n in feet
-                                       if m["contacts"][n]["min_normal_force_n"] is not None), default=None)
-        for td in m.get("touchdowns", []):  # the walk records them on its own clock
-            td["t"] += self.t_walk
-            if td.get("scheduled") is not None:
-                td["scheduled"] += self.t_walk
-        m["events"] = self.events
-        m["ik"] = self.ik_report
-        m["window"] = {"plane_y_m": self.window_y, "normal": self.normal.tolist(), "friction": self.window_friction,
-                       "force_n": self.force, "radius_m": self.radius, "period_s": self.period, "t_walk_s": self.t_walk}
-        m["t_touch_s"] = self.t_touch
-        m["hand_touching_links"] = dict(self.touch_links)  # which robot links touched the glass (steps)
-        m["sponge"] = {"radius_m": self.standoff, "friction_model": self.friction_model} if self.sponge else None
-        fm = log["meas/hand_normal"]
-        fref = log["ref/hand_force"]
-        fpred = -log[f"{hand}/f_pred"][:, 2]
-        m.update({"normal_force_error_rms_n": None, "normal_force_within_25pct": None, "path_error_rms_m": None,
-                  "lost_contact": True, "lost_contact_s": None})
-        if self.t_touch is None:
-            return m
-        m.update(self._force_metrics(log, hand, fm, fref, fpred))
-        m.update(self._path_metrics(log, hand))
-        m.update(self._touch_and_torque_metrics(log, fm))
-        return m
-
-    def _force_metrics(self, log, hand, fm, fref, fpred) -> dict:
-        """The hand's normal force against its reference once the force ramp is over, and the
-        contact losses."""
-        m = {}
-        t = log["t"]
-        after = t >= self.t_touch + self.t_press  # the force ramp is over
-        if after.any():
-            err = fm[after] - fref[after]
-            m["normal_force_error_rms_n"] = float(np.sqrt(np.mean(err**2)))
-            m["normal_force_within_25pct"] = float(np.mean(np.abs(err) <= 0.25 * fref[after]))
-            # the same over 10 ms means (consecutive blocks of the log): what a 100 Hz force sensor reads
-            k = max(1, int(round(0.01 / (t[1] - t[0])))) if len(t) > 1 else 1
-            nb = len(err) // k
-            if nb:
-                eb, rb = err[:nb * k].reshape(nb, k).mean(axis=1), fref[after][:nb * k].reshape(nb, k).mean(axis=1)
-                m["normal_force_within_25pct_10ms"] = float(np.mean(np.abs(eb) <= 0.25 * rb))
-            m["normal_force_mean_n"] = float(np.mean(fm[after]))
-            m["normal_force_min_n"] = float(np.min(fm[after]))
-            m["normal_force_max_n"] = float(np.max(fm[after]))
-            m["normal_force_prediction_rms_n"] = float(np.sqrt(np.mean((fpred[after] - fm[after]) ** 2)))
-            # raw plant values, every control step: no filtering
-            dev = np.abs(err) / fref[after]
-            m["normal_force_max_deviation_n"] = float(np.max(np.abs(err)))
-            m["normal_force_max_deviation_pct"] = float(100.0 * np.max(dev))
-            lost = fm[after] < self.lost_n
-            m["lost_contact"] = bool(lost.any())
-            m["lost_contact_s"] = float(lost.sum() * (t[1] - t[0])) if len(t) > 1 else 0.0
-            walking = after & (t >= self.t_walk) & (t < self.t_walk + self.pattern.duration)
-            if walking.any():
-                ew = fm[walking] - fref[walking]
-                m["normal_force_within_25pct_walking"] = float(np.mean(np.abs(ew) <= 0.25 * fref[walking]))
-            fmeas = log[f"{hand}/f_meas"]
-            ft = np.hypot(fmeas[after, 0], fmeas[after, 1])
-            loaded = fm[after] > LOADED
-            use = ft[loaded] / (self.window_friction * fm[after][loaded])
-            m["hand_friction_use"] = float(np.median(use)) if loaded.any() else None  # ≈ 1: sliding
-        return m
-
-    def _path_metrics(self, log, hand) -> dict:
-        """The wiping path's in-plane error (standing and walking)."""
-        m = {}
-        t = log["t"]
-        wiping = t >= self.t_touch + self.t_press
-        if wiping.any():
-            e = (log[f"{hand}/pos"] - log["ref/hand"]) @ self.tangents.T
-            en = np.linalg.norm(e[wiping], axis=1)
-            m["path_error_rms_m"] = float(np.sqrt(np.mean(en**2)))
-            m["path_error_max_m"] = float(np.max(en))
-            walking = wiping & (t >= self.t_walk)
-            if walking.any():
-                m["path_error_rms_walking_m"] = float(np.sqrt(np.mean(np.linalg.norm(e[walking], axis=1) ** 2)))
-        return m
-
-    def _touch_and_torque_metrics(self, log, fm) -> dict:
-        """The force peak of the touch and the cleaning arm's largest torque ratio."""
-        m = {}
-        t = log["t"]
-        before = (t >= self.t_touch) & (t < self.t_touch + 0.1)
-        m["touch_peak_force_n"] = float(np.max(fm[before])) if before.any() else None
-        tau = np.abs(log["tau"])
-        lim = np.asarray(self.controller.torque_limits) if self.controller.torque_limits is not None else None
-        if lim is not None:
-            idx = [self.robot.actuated_joint_names.index(j) for j in self.arm_joints]
-            m["arm_max_torque_ratio"] = float(np.max(tau[:, idx] / lim[idx]))
-        return m
+        return window_metrics(self, log, m)
 
     def plots(self, log, out) -> None:
         super().plots(log, out)
-        from ..plots import plot_walk, plot_window
+        from ...plots import plot_walk, plot_window
 
         plot_walk(self.gait, log, out)
         plot_window(self, log, out)
-

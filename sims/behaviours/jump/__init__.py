@@ -1,0 +1,16 @@
+"""Jumping (§V-C, Fig. 6–7): squat, leap, flight and a compliant landing, in place.
+
+The tasks are walking's plus a damping of the centroidal angular momentum in contact; the CoM
+height follows a designed trajectory (stand, squat, push, flight, landing, recover), driven by
+the clock until take-off and by the plant (measured touch-down) afterwards. Units: m, s, N;
+gains kp [1/s²], kd [1/s].
+
+Modules: :mod:`.plan` (the phases, the jump's shape keys, the quintics of the CoM height),
+:mod:`.behaviour` (the :class:`Jump` behaviour, its gains), :mod:`.metrics` (flight, landing,
+tilt and torque metrics measured in the plant). Each phase's design is in docs/behaviours.md,
+"Jumping: the design".
+"""
+
+from .behaviour import FLIGHT_POSTURE_SCALE, JUMP_GAINS, Jump  # noqa: F401
+from .metrics import jump_metrics  # noqa: F401
+from .plan import JUMP_KEYS, PHASES, eval_quintic, quintic  # noqa: F401
