@@ -95,16 +95,9 @@ class Runner:
                                                              config.duration)
 
     def run(self) -> dict:
+        """Run the loop and return the behaviour's metrics (also written to ``config.out``)."""
         cfg, plant, beh = self.config, self.plant, self.behaviour
-        beh.controller_dt = cfg.dt * cfg.control_period
-        q0, v0 = beh.initial_state()
-        plant.reset(q0, v0)
-        beh_plant = plant if cfg.replay_factory is None else RecordingPlant(plant)  # what the behaviour sees
-        beh.setup_scene(beh_plant)
-        for p in list(cfg.pushes) + self.random_pushes:
-            plant.add_push(p.link, p.force, p.duration, p.start)
-        if self.random_pushes:  # the behaviour's metrics see every push (stand: the return time)
-            beh.pushes = list(getattr(beh, "pushes", None) or []) + self.random_pushes
+        beh_plant = self._prepare()
         baseline = before = None
         if cfg.baseline:
             from .bench.controllers import CaseABaseline
@@ -118,14 +111,49 @@ class Runner:
             from .video import VideoRecorder
 
             recorder = VideoRecorder(str(Path(cfg.out) / "video.mp4"), fps=cfg.video_fps)
-        frame_every = max(1, int(round(1.0 / (cfg.video_fps * cfg.dt))))
-        fell_at = None
-        tau = None
         # everything built so far lives for the whole run: out of the collector's way, so a
         # full collection (tens of ms over PyBullet's and Pinocchio's objects) cannot land
         # inside a control step
         gc.collect()
         gc.freeze()
+        fell_at, wall, loop = self._loop(n_steps, log, beh_plant, recorder)
+        gc.unfreeze()
+        after = baseline.measure() if baseline is not None else None
+        log.finish()
+        beh.finish_log(log)
+        self.log = log
+        if cfg.replay_factory is not None and len(log.data["t"]):
+            self._replay(log, beh_plant)
+        metrics = self._metrics(log, fell_at, wall, loop, before, after)
+        if recorder is not None:
+            recorder.close()
+        if cfg.out is not None:
+            self.write(log, metrics)
+        plant.close()
+        return metrics
+
+    def _prepare(self):
+        """Reset the plant to the behaviour's initial state, build its scene, schedule the pushes;
+        return the plant the behaviour sees (a recording one when the run is replayed)."""
+        cfg, plant, beh = self.config, self.plant, self.behaviour
+        beh.controller_dt = cfg.dt * cfg.control_period
+        q0, v0 = beh.initial_state()
+        plant.reset(q0, v0)
+        beh_plant = plant if cfg.replay_factory is None else RecordingPlant(plant)
+        beh.setup_scene(beh_plant)
+        for p in list(cfg.pushes) + self.random_pushes:
+            plant.add_push(p.link, p.force, p.duration, p.start)
+        if self.random_pushes:  # the behaviour's metrics see every push (stand: the return time)
+            beh.pushes = list(getattr(beh, "pushes", None) or []) + self.random_pushes
+        return beh_plant
+
+    def _loop(self, n_steps, log, beh_plant, recorder):
+        """Step plant and controller ``n_steps`` times; return the fall time (or None), the wall
+        time and the seconds spent in state read, behaviour, controller, logging, plant step."""
+        cfg, plant, beh = self.config, self.plant, self.behaviour
+        frame_every = max(1, int(round(1.0 / (cfg.video_fps * cfg.dt))))
+        fell_at = None
+        tau = None
         wall0 = time.perf_counter()
         next_report = 0.1
         pc = time.perf_counter
@@ -164,20 +192,21 @@ class Runner:
                 print(f"  [{beh.name}] t = {t + cfg.dt:5.2f} / {cfg.duration:.2f} s  ({100 * (i + 1) / n_steps:3.0f} %, "
                       f"{elapsed:5.1f} s wall)", file=sys.stderr, flush=True)
                 next_report += 0.1
-        wall = time.perf_counter() - wall0
-        gc.unfreeze()
-        after = baseline.measure() if baseline is not None else None
-        log.finish()
-        beh.finish_log(log)
-        self.log = log
-        if cfg.replay_factory is not None and len(log.data["t"]):
-            d = log.data
-            fresh = cfg.replay_factory()
-            fresh.controller_dt = beh.controller_dt
-            d["ctrl_replay_us"], d["replay_dtau"] = replay_controller_times(
-                fresh, d["t"], d["q"], d["v"], beh_plant.answers, tau=d["tau"], quiet=cfg.quiet)
-        metrics = beh.metrics(log, fell=fell_at is not None, fell_at=fell_at, wall_time=wall)
-        metrics["plant"] = cfg.plant
+        return fell_at, time.perf_counter() - wall0, loop
+
+    def _replay(self, log, beh_plant) -> None:
+        """Replay the logged control steps in a fresh behaviour without the plant (:mod:`sims.replay`)."""
+        cfg, d = self.config, log.data
+        fresh = cfg.replay_factory()
+        fresh.controller_dt = self.behaviour.controller_dt
+        d["ctrl_replay_us"], d["replay_dtau"] = replay_controller_times(
+            fresh, d["t"], d["q"], d["v"], beh_plant.answers, tau=d["tau"], quiet=cfg.quiet)
+
+    def _metrics(self, log, fell_at, wall, loop, before, after) -> dict:
+        """The behaviour's metrics plus the plant, the replay's torque difference, the case (a)
+        baseline (when measured), the loop's mean time per control step in each part and the perturbations."""
+        metrics = self.behaviour.metrics(log, fell=fell_at is not None, fell_at=fell_at, wall_time=wall)
+        metrics["plant"] = self.config.plant
         if "ctrl_replay_us" in log:
             dt = log["replay_dtau"]
             metrics["replay_torque_difference_nm"] = {"median": float(np.median(dt)), "p99": float(np.percentile(dt, 99)),
@@ -189,11 +218,6 @@ class Runner:
         metrics["loop_time_us"] = {k: float(x / n_done * 1e6) for k, x in
                                    zip(("state", "behaviour", "controller", "logging", "plant_step"), loop)}
         metrics["perturbations"] = self.perturbations.record()
-        if recorder is not None:
-            recorder.close()
-        if cfg.out is not None:
-            self.write(log, metrics)
-        plant.close()
         return metrics
 
     def write(self, log, metrics) -> None:
