@@ -312,81 +312,31 @@ def run_campaign(args, passthrough) -> dict:
     path = out / "campaign.json"
     spec = _spec(args, passthrough, sample)
     plan = plan_runs(args.seed, args.runs, sample, integers)
-    records: dict[int, dict] = {}
-    if path.exists():
-        old = json.loads(path.read_text())
-        if not args.resume:
-            raise WbcError(f"{path} exists: --resume to continue that campaign, or another --out")
-        if old.get("spec") != spec:
-            diff = [k for k in spec if old.get("spec", {}).get(k) != spec[k]]
-            raise WbcError(f"--resume: {path} is another campaign (it differs in {', '.join(diff)})")
-        records = {r["index"]: r for r in old["runs"] if r.get("status") in ("done", "error") and r["index"] < args.runs}
+    records = _recorded_runs(args, path, spec)
     for r in plan:
         r["argv"] = run_argv(args.behaviour, passthrough, robot, r["seed"], r["params"])
         r["command"] = "python -m sims " + " ".join(r["argv"])
     todo = [r for r in plan if r["index"] not in records]
     data = {"spec": spec, "success_criterion": SUCCESS[args.success], "runs": []}
-    log = open(out / "campaign.log", "a")
-
-    def say(msg):
-        print(msg, file=sys.stderr, flush=True)
-        log.write(msg + "\n")
-        log.flush()
-
-    def save():
-        data["runs"] = [records[i] for i in sorted(records)]
-        data["summary"] = summarize(data["runs"], args.runs)
-        _write_json(path, data)
-
-    say(f"[campaign] {args.behaviour}: {args.runs} runs, {len(records)} already recorded, {len(todo)} to run "
-        f"({'serial' if args.serial else 'Ray ' + (args.address or f'local, {args.workers or os.cpu_count()} workers')})")
-    t0 = time.perf_counter()
-    done_now = 0
-    last_save = 0.0
-
-    def finish(run, result):
-        nonlocal done_now, last_save
-        rec = {k: run[k] for k in ("index", "seed", "params", "command")}
-        rec.update(result)
-        if rec["status"] == "done":
-            rec["success"] = succeeded(args.success, rec["metrics"])
-        else:
-            rec["success"] = False
-        records[run["index"]] = rec
-        done_now += 1
-        finished = [r for r in records.values() if r["status"] == "done"]
-        ok = sum(r["success"] for r in finished)
-        bad = len(records) - len(finished)
-        elapsed = time.perf_counter() - t0
-        eta = elapsed / done_now * (len(todo) - done_now)
-        say(f"[campaign] {len(records)}/{args.runs} runs, success {ok}/{len(finished)}"
-            f"{f' ({100 * ok / len(finished):.0f} %)' if finished else ''}{f', {bad} errors' if bad else ''}, "
-            f"run {run['index']}: {rec['status'] if rec['status'] != 'done' else ('ok' if rec['success'] else 'failed')}"
-            f" in {rec.get('wall_s', 0.0):.1f} s, ETA {eta:.0f} s")
-        if rec["status"] != "done":
-            say(f"           run {run['index']}: {rec.get('error')}")
-        if time.perf_counter() - last_save > 2.0 or done_now == len(todo):
-            save()
-            last_save = time.perf_counter()
-
-    def run_dir(run):
-        return str(out / "runs" / f"{run['index']:04d}") if args.keep_runs else None
-
+    book = _Bookkeeper(args, out, path, data, records, todo)
+    book.say(f"[campaign] {args.behaviour}: {args.runs} runs, {len(records)} already recorded, {len(todo)} to run "
+             f"({'serial' if args.serial else 'Ray ' + (args.address or f'local, {args.workers or os.cpu_count()} workers')})")
+    book.t0 = time.perf_counter()
     try:
         if args.serial or not todo:
             for run in todo:
-                finish(run, execute_run(run["argv"], run_dir(run)))
+                book.finish(run, execute_run(run["argv"], book.run_dir(run)))
         else:
             ray = _init_ray(args)
-            t0 = time.perf_counter()  # the ETA from the runs' pace, Ray's start left out
+            book.t0 = time.perf_counter()  # the ETA from the runs' pace, Ray's start left out
             try:
-                run_on_ray(ray, todo, run_dir, finish)
+                run_on_ray(ray, todo, book.run_dir, book.finish)
             finally:
                 ray.shutdown()
     finally:
-        save()
-        log.close()
-    data["wall_s"] = time.perf_counter() - t0
+        book.save()
+        book.log.close()
+    data["wall_s"] = time.perf_counter() - book.t0
     from .campaign_report import write_reports
 
     data["summary"].update(write_reports(data, out))
@@ -395,6 +345,74 @@ def run_campaign(args, passthrough) -> dict:
     with open(out / "metrics.json", "w") as fh:
         json.dump(data["summary"], fh, indent=2, default=_json_default)
     return data
+
+
+def _recorded_runs(args, path: Path, spec: dict) -> dict[int, dict]:
+    """The runs kept from an earlier session's ``campaign.json`` (done or error, within --runs),
+    by index; an error if the file exists without --resume or is another campaign's."""
+    if not path.exists():
+        return {}
+    old = json.loads(path.read_text())
+    if not args.resume:
+        raise WbcError(f"{path} exists: --resume to continue that campaign, or another --out")
+    if old.get("spec") != spec:
+        diff = [k for k in spec if old.get("spec", {}).get(k) != spec[k]]
+        raise WbcError(f"--resume: {path} is another campaign (it differs in {', '.join(diff)})")
+    return {r["index"]: r for r in old["runs"] if r.get("status") in ("done", "error") and r["index"] < args.runs}
+
+
+class _Bookkeeper:
+    """The campaign's records, progress lines (stderr and ``campaign.log``) and saves of ``campaign.json``."""
+
+    def __init__(self, args, out: Path, path: Path, data: dict, records: dict, todo: list):
+        self.args, self.out, self.path, self.data = args, out, path, data
+        self.records, self.todo = records, todo
+        self.log = open(out / "campaign.log", "a")
+        self.t0 = time.perf_counter()
+        self.done_now = 0
+        self.last_save = 0.0
+
+    def say(self, msg: str) -> None:
+        """Print a progress line and append it to the log."""
+        print(msg, file=sys.stderr, flush=True)
+        self.log.write(msg + "\n")
+        self.log.flush()
+
+    def save(self) -> None:
+        """Write the records so far and their summary to ``campaign.json``."""
+        self.data["runs"] = [self.records[i] for i in sorted(self.records)]
+        self.data["summary"] = summarize(self.data["runs"], self.args.runs)
+        _write_json(self.path, self.data)
+
+    def run_dir(self, run):
+        """The run's own output folder (with --keep-runs), else None."""
+        return str(self.out / "runs" / f"{run['index']:04d}") if self.args.keep_runs else None
+
+    def finish(self, run, result) -> None:
+        """Record one run's result with its success, report the progress and ETA, save at most every 2 s."""
+        args, records = self.args, self.records
+        rec = {k: run[k] for k in ("index", "seed", "params", "command")}
+        rec.update(result)
+        if rec["status"] == "done":
+            rec["success"] = succeeded(args.success, rec["metrics"])
+        else:
+            rec["success"] = False
+        records[run["index"]] = rec
+        self.done_now += 1
+        finished = [r for r in records.values() if r["status"] == "done"]
+        ok = sum(r["success"] for r in finished)
+        bad = len(records) - len(finished)
+        elapsed = time.perf_counter() - self.t0
+        eta = elapsed / self.done_now * (len(self.todo) - self.done_now)
+        self.say(f"[campaign] {len(records)}/{args.runs} runs, success {ok}/{len(finished)}"
+                 f"{f' ({100 * ok / len(finished):.0f} %)' if finished else ''}{f', {bad} errors' if bad else ''}, "
+                 f"run {run['index']}: {rec['status'] if rec['status'] != 'done' else ('ok' if rec['success'] else 'failed')}"
+                 f" in {rec.get('wall_s', 0.0):.1f} s, ETA {eta:.0f} s")
+        if rec["status"] != "done":
+            self.say(f"           run {run['index']}: {rec.get('error')}")
+        if time.perf_counter() - self.last_save > 2.0 or self.done_now == len(self.todo):
+            self.save()
+            self.last_save = time.perf_counter()
 
 
 def run_on_ray(ray, todo: list, run_dir, finish) -> None:
