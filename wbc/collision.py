@@ -108,6 +108,36 @@ class CollisionAvoidance(Limit):
     def __init__(self, robot, shapes, obstacles=(), *, pairs=None, self_pairs=(), security_distance: float = 0.02,
                  influence_distance: float = 0.10, horizon: float = 0.05, max_push_acceleration: float = 5.0):
         self.robot = robot
+        self._set_gains(security_distance, influence_distance, horizon, max_push_acceleration)
+        shapes, obstacles = list(shapes), list(obstacles)
+        names = self._check_names(shapes, obstacles)
+        self.shapes, self.obstacles = shapes, obstacles
+        gm, index = self._geometry_model(shapes, obstacles)
+        self._index = index
+        all_pairs = self._pair_list(names, pairs, self_pairs)
+        for a, b in all_pairs:
+            gm.addCollisionPair(pin.CollisionPair(index[a], index[b]))
+        self.pairs = all_pairs
+        self.geometry_model = gm
+        self.geometry_data = pin.GeometryData(gm)
+        for req in self.geometry_data.distanceRequests:
+            req.enable_signed_distance = True
+            req.gjk_tolerance = req.epa_tolerance = _GJK_TOLERANCE
+        self._geometry_tables(gm)
+        self._first = np.array([index[a] for a, _ in all_pairs], dtype=int)
+        self._second = np.array([index[b] for _, b in all_pairs], dtype=int)
+        self._n_shapes = len(shapes)
+        if any(self._halfspace[self._first]):
+            raise CollisionSetupError("a half-space can only be an obstacle")
+        self._refresh_obstacles()
+        self._enabled = np.ones(len(all_pairs), dtype=bool)
+        self._security = [self.security_distance] * len(all_pairs)
+        self.last_pairs: list[PairDistance] = []
+        self.min_distance = math.inf
+        self.last_compute_us = 0.0
+
+    def _set_gains(self, security_distance, influence_distance, horizon, max_push_acceleration) -> None:
+        """Check d_s, d_i, h and a_push; the spring's gains k_p = 2/h², k_d = 2√k_p."""
         self.security_distance = _finite_positive("security_distance", security_distance, allow_zero=True)
         self.influence_distance = _finite_positive("influence_distance", influence_distance)
         if not self.influence_distance > self.security_distance:
@@ -117,14 +147,16 @@ class CollisionAvoidance(Limit):
         self.max_push_acceleration = _finite_positive("max_push_acceleration", max_push_acceleration)
         self.kp = 2.0 / self.horizon**2
         self.kd = 2.0 * math.sqrt(self.kp)
-        shapes, obstacles = list(shapes), list(obstacles)
+
+    def _check_names(self, shapes, obstacles) -> dict:
+        """Check the shapes' and obstacles' types, frames and unique names; name -> (kind, object)."""
         names = {}
         for s in shapes:
             if not isinstance(s, RobotShape):
                 raise CollisionSetupError(f"shapes must be RobotShape (Capsule, Sphere, urdf_shapes), got {type(s).__name__}")
             if s.name in names:
                 raise CollisionSetupError(f"two collision shapes are named {s.name!r}")
-            robot.frame_id(s.frame)  # UnknownFrameError with near matches
+            self.robot.frame_id(s.frame)  # UnknownFrameError with near matches
             names[s.name] = ("shape", s)
         for o in obstacles:
             if not isinstance(o, Obstacle):
@@ -132,8 +164,12 @@ class CollisionAvoidance(Limit):
             if o.name in names:
                 raise CollisionSetupError(f"an obstacle and a shape, or two obstacles, are named {o.name!r}")
             names[o.name] = ("obstacle", o)
-        self.shapes, self.obstacles = shapes, obstacles
+        return names
 
+    def _geometry_model(self, shapes, obstacles):
+        """The Pinocchio geometry model of the shapes (on their frames' joints) and the obstacles
+        (on the universe), and each one's geometry index by name."""
+        robot = self.robot
         model = robot.model
         gm = pin.GeometryModel()
         index = {}
@@ -143,7 +179,13 @@ class CollisionAvoidance(Limit):
             index[s.name] = gm.addGeometryObject(g)
         for o in obstacles:
             index[o.name] = gm.addGeometryObject(pin.GeometryObject(o.name, 0, 0, pin.SE3(o.placement), o.geometry))
-        self._index = index
+        return gm, index
+
+    def _pair_list(self, names: dict, pairs, self_pairs) -> list:
+        """The (shape, obstacle) pairs then the self pairs, checked: known names of the right
+        kind, self pairs on two different joints, no pair twice."""
+        robot = self.robot
+        model = robot.model
 
         def lookup(name, kind):
             got = names.get(name)
@@ -155,7 +197,7 @@ class CollisionAvoidance(Limit):
             return got[1]
 
         if pairs is None:
-            plist = [(s.name, o.name) for s in shapes for o in obstacles]
+            plist = [(s.name, o.name) for s in self.shapes for o in self.obstacles]
         else:
             plist = [tuple(p) for p in pairs]
             for a, b in plist:
@@ -171,16 +213,12 @@ class CollisionAvoidance(Limit):
         all_pairs = plist + slist
         if len(set(all_pairs)) != len(all_pairs):
             raise CollisionSetupError("a collision pair is listed twice")
-        for a, b in all_pairs:
-            gm.addCollisionPair(pin.CollisionPair(index[a], index[b]))
-        self.pairs = all_pairs
-        self.geometry_model = gm
-        self.geometry_data = pin.GeometryData(gm)
-        for req in self.geometry_data.distanceRequests:
-            req.enable_signed_distance = True
-            req.gjk_tolerance = req.epa_tolerance = _GJK_TOLERANCE
+        return all_pairs
 
-        # per geometry: parent joint, swept radius, bounding segment (ends in the geometry's frame)
+    def _geometry_tables(self, gm) -> None:
+        """Per geometry: parent joint, swept radius, the velocity coordinates that move its body,
+        bounding segment (ends in the geometry's frame) and radius, whether it is a half-space."""
+        model = self.robot.model
         geoms = gm.geometryObjects
         self._joint = np.array([g.parentJoint for g in geoms], dtype=int)
         self._rho = np.array([swept_radius(g.geometry) for g in geoms])
@@ -205,17 +243,6 @@ class CollisionAvoidance(Limit):
         self._ends_local = np.array(ends).reshape(-1, 2, 3)
         self._radius = np.array(radii)
         self._halfspace = np.array(half)
-        self._first = np.array([index[a] for a, _ in all_pairs], dtype=int)
-        self._second = np.array([index[b] for _, b in all_pairs], dtype=int)
-        self._n_shapes = len(shapes)
-        if any(self._halfspace[self._first]):
-            raise CollisionSetupError("a half-space can only be an obstacle")
-        self._refresh_obstacles()
-        self._enabled = np.ones(len(all_pairs), dtype=bool)
-        self._security = [self.security_distance] * len(all_pairs)
-        self.last_pairs: list[PairDistance] = []
-        self.min_distance = math.inf
-        self.last_compute_us = 0.0
 
     # ------------------------------------------------------------------ pairs
     def _matching(self, first, second) -> np.ndarray:
