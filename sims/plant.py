@@ -83,71 +83,93 @@ def patch_urdf(urdf_path: str, package_dirs=(), out_path: str | None = None,
     children = {j.find("child").get("link") for j in root.findall("joint") if j.find("child") is not None}
     root_name = next((link.get("name") for link in root.findall("link") if link.get("name") not in children), None)
     for link in root.findall("link"):
-        lname = link.get("name")
-        for tag in ("visual", "collision"):
-            for elem in list(link.findall(tag)):
-                bad = None
-                for sub in elem.iter():
-                    for key, val in sub.attrib.items():
-                        if "${" in val or "$(" in val:
-                            bad = f"unevaluated xacro {key}={val!r}"
-                    if sub.tag == "mesh":
-                        resolved = _resolve_mesh(sub.get("filename", ""), urdf_path.parent, package_dirs)
-                        if resolved is None:
-                            bad = f"mesh not found: {sub.get('filename')}"
-                        else:
-                            sub.set("filename", resolved)
-                if bad:
-                    link.remove(elem)
-                    notes.append(f"{lname}: removed {tag} ({bad})")
+        _fix_geometries(link, urdf_path, package_dirs, notes)
         if link.find("inertial") is None:
-            # PyBullet loads a base (the root link) of mass 0 as fixed to the world: the root
-            # gets 1 mg instead (Romeo's base_link has no <inertial>; within the mass check below)
-            m, i = ("1e-6", "1e-12") if lname == root_name else ("0", "0")
-            inertial = ET.SubElement(link, "inertial")
-            ET.SubElement(inertial, "origin", xyz="0 0 0", rpy="0 0 0")
-            ET.SubElement(inertial, "mass", value=m)
-            ET.SubElement(inertial, "inertia", ixx=i, ixy="0", ixz="0", iyy=i, iyz="0", izz=i)
-            notes.append(f"{lname}: added {'a 1 mg' if m != '0' else 'zero-mass'} inertial (PyBullet default is 1 kg)")
+            _add_inertial(link, link.get("name") == root_name, notes)
     links = {link.get("name"): link for link in root.findall("link")}
     for spec in extra_collisions:
-        lname = spec["link"]
-        if lname not in links:
-            raise WbcError(f"extra collision: no URDF link {lname!r} in {urdf_path}")
-        col = ET.SubElement(links[lname], "collision", name=str(spec.get("name", f"{lname}_extra")))
-        ET.SubElement(col, "origin", xyz=" ".join(f"{float(x):.9g}" for x in spec.get("xyz", (0.0, 0.0, 0.0))),
-                      rpy=" ".join(f"{float(x):.9g}" for x in spec.get("rpy", (0.0, 0.0, 0.0))))
-        elems = [col]
-        if spec.get("rgba") is not None:  # also shown in renders
-            vis = ET.SubElement(links[lname], "visual")
-            ET.SubElement(vis, "origin", xyz=col.find("origin").get("xyz"), rpy=col.find("origin").get("rpy"))
-            elems.append(vis)
-        for elem in elems:
-            geom = ET.SubElement(elem, "geometry")
-            if "sphere" in spec:
-                ET.SubElement(geom, "sphere", radius=f"{float(spec['sphere']):.9g}")
-            elif "box" in spec:
-                ET.SubElement(geom, "box", size=" ".join(f"{2.0 * float(x):.9g}" for x in spec["box"]))
-            else:
-                raise WbcError(f"extra collision on {lname!r}: give 'sphere' (radius) or 'box' (half extents), got {spec}")
-        if len(elems) > 1:
-            mat = ET.SubElement(elems[1], "material", name=f"{lname}_extra_material")
-            ET.SubElement(mat, "color", rgba=" ".join(f"{float(x):.4g}" for x in spec["rgba"]))
-        notes.append(f"{lname}: added collision {dict(spec)}")
+        _add_extra_collision(links, spec, urdf_path, notes)
     for lname, offset in (com_shifts or {}).items():
-        if lname not in links:
-            raise WbcError(f"CoM shift: no URDF link {lname!r} in {urdf_path}")
-        origin = links[lname].find("inertial/origin")
-        if origin is None:
-            origin = ET.SubElement(links[lname].find("inertial"), "origin", xyz="0 0 0", rpy="0 0 0")
-        xyz = np.array([float(x) for x in origin.get("xyz", "0 0 0").split()]) + np.asarray(offset, float)
-        origin.set("xyz", " ".join(f"{x:.17g}" for x in xyz))
-        notes.append(f"{lname}: CoM moved by {np.asarray(offset, float).tolist()} m")
+        _shift_com(links, lname, offset, urdf_path, notes)
     if out_path is None:
         fd, out_path = tempfile.mkstemp(suffix=".urdf", prefix=urdf_path.stem + "_pybullet_")
         os.close(fd)
     tree.write(out_path, xml_declaration=True, encoding="utf-8")
     return out_path, notes
+
+
+def _fix_geometries(link, urdf_path: Path, package_dirs, notes: list) -> None:
+    """Make the link's mesh paths absolute; remove its visual/collision elements with unevaluated
+    xacro or a mesh that cannot be found."""
+    lname = link.get("name")
+    for tag in ("visual", "collision"):
+        for elem in list(link.findall(tag)):
+            bad = None
+            for sub in elem.iter():
+                for key, val in sub.attrib.items():
+                    if "${" in val or "$(" in val:
+                        bad = f"unevaluated xacro {key}={val!r}"
+                if sub.tag == "mesh":
+                    resolved = _resolve_mesh(sub.get("filename", ""), urdf_path.parent, package_dirs)
+                    if resolved is None:
+                        bad = f"mesh not found: {sub.get('filename')}"
+                    else:
+                        sub.set("filename", resolved)
+            if bad:
+                link.remove(elem)
+                notes.append(f"{lname}: removed {tag} ({bad})")
+
+
+def _add_inertial(link, is_root: bool, notes: list) -> None:
+    """Give a link without ``<inertial>`` an explicit zero-mass one (1 mg for the root link)."""
+    lname = link.get("name")
+    # PyBullet loads a base (the root link) of mass 0 as fixed to the world: the root
+    # gets 1 mg instead (Romeo's base_link has no <inertial>; within the mass check below)
+    m, i = ("1e-6", "1e-12") if is_root else ("0", "0")
+    inertial = ET.SubElement(link, "inertial")
+    ET.SubElement(inertial, "origin", xyz="0 0 0", rpy="0 0 0")
+    ET.SubElement(inertial, "mass", value=m)
+    ET.SubElement(inertial, "inertia", ixx=i, ixy="0", ixz="0", iyy=i, iyz="0", izz=i)
+    notes.append(f"{lname}: added {'a 1 mg' if m != '0' else 'zero-mass'} inertial (PyBullet default is 1 kg)")
+
+
+def _add_extra_collision(links: dict, spec: dict, urdf_path: Path, notes: list) -> None:
+    """Append one extra collision (sphere or box, and a visual when it has ``rgba``) to its link."""
+    lname = spec["link"]
+    if lname not in links:
+        raise WbcError(f"extra collision: no URDF link {lname!r} in {urdf_path}")
+    col = ET.SubElement(links[lname], "collision", name=str(spec.get("name", f"{lname}_extra")))
+    ET.SubElement(col, "origin", xyz=" ".join(f"{float(x):.9g}" for x in spec.get("xyz", (0.0, 0.0, 0.0))),
+                  rpy=" ".join(f"{float(x):.9g}" for x in spec.get("rpy", (0.0, 0.0, 0.0))))
+    elems = [col]
+    if spec.get("rgba") is not None:  # also shown in renders
+        vis = ET.SubElement(links[lname], "visual")
+        ET.SubElement(vis, "origin", xyz=col.find("origin").get("xyz"), rpy=col.find("origin").get("rpy"))
+        elems.append(vis)
+    for elem in elems:
+        geom = ET.SubElement(elem, "geometry")
+        if "sphere" in spec:
+            ET.SubElement(geom, "sphere", radius=f"{float(spec['sphere']):.9g}")
+        elif "box" in spec:
+            ET.SubElement(geom, "box", size=" ".join(f"{2.0 * float(x):.9g}" for x in spec["box"]))
+        else:
+            raise WbcError(f"extra collision on {lname!r}: give 'sphere' (radius) or 'box' (half extents), got {spec}")
+    if len(elems) > 1:
+        mat = ET.SubElement(elems[1], "material", name=f"{lname}_extra_material")
+        ET.SubElement(mat, "color", rgba=" ".join(f"{float(x):.4g}" for x in spec["rgba"]))
+    notes.append(f"{lname}: added collision {dict(spec)}")
+
+
+def _shift_com(links: dict, lname: str, offset, urdf_path: Path, notes: list) -> None:
+    """Move the link's ``<inertial>`` origin by ``offset`` (m, link frame)."""
+    if lname not in links:
+        raise WbcError(f"CoM shift: no URDF link {lname!r} in {urdf_path}")
+    origin = links[lname].find("inertial/origin")
+    if origin is None:
+        origin = ET.SubElement(links[lname].find("inertial"), "origin", xyz="0 0 0", rpy="0 0 0")
+    xyz = np.array([float(x) for x in origin.get("xyz", "0 0 0").split()]) + np.asarray(offset, float)
+    origin.set("xyz", " ".join(f"{x:.17g}" for x in xyz))
+    notes.append(f"{lname}: CoM moved by {np.asarray(offset, float).tolist()} m")
 
 
 # ------------------------------------------------------------------ helpers
