@@ -113,7 +113,8 @@ def _table(results, impulses, directions) -> list[str]:
     return rows
 
 
-def main(argv=None) -> int:
+def _parser() -> argparse.ArgumentParser:
+    """The demo's command line."""
     p = argparse.ArgumentParser(prog="python -m sims.step_adaptation_demo", description=__doc__.split("\n\n")[0])
     p.add_argument("--robot", default="talos", choices=["talos", "g1"])
     p.add_argument("--steps", type=int, default=6)
@@ -126,7 +127,11 @@ def main(argv=None) -> int:
     p.add_argument("--step-timing", action="store_true", help="the adapted runs also adapt the step time (walk --step-timing)")
     p.add_argument("--replot", action="store_true", help="only redraw the figure from DIR's runs (for --figure)")
     p.add_argument("--out", type=Path, required=True)
-    a = p.parse_args(argv)
+    return p
+
+
+def main(argv=None) -> int:
+    a = _parser().parse_args(argv)
     try:
         impulses = [float(x) for x in a.impulses.split(",")]
         directions = [float(x) for x in a.directions.split(",")]
@@ -135,45 +140,15 @@ def main(argv=None) -> int:
         print("error: --impulses, --directions and --figure take comma-separated numbers", file=sys.stderr)
         return 2
     if a.replot:
-        if not (a.out / "metrics.json").is_file():
-            print(f"error: no {a.out}/metrics.json to replot (run the cases first)", file=sys.stderr)
-            return 2
-        results = json.loads((a.out / "metrics.json").read_text())["cases"]
-        pair = sorted((r for r in results if (r["impulse"], r["direction"]) == fig_case), key=lambda r: not r["adapt"])
-        if len(pair) != 2:
-            print(f"error: no runs of {fig_case} in {a.out}/metrics.json", file=sys.stderr)
-            return 2
-        _top_view(pair, a.out, float(np.load(Path(pair[0]["out"]) / "log.npz")["com"][0, 2]))
-        rows = _table(results, sorted({r["impulse"] for r in results}), sorted({r["direction"] for r in results}))
-        (a.out / "step_adaptation_table.md").write_text("\n".join(rows) + "\n")
-        print("\n".join(rows))
-        print(f"figure in {a.out}/step_adaptation.png")
-        return 0
+        return _replot(a, fig_case)
     try:
         start = _push_start(a.robot, a.steps, a.step_index, a.lead)
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    link = TORSO_LINK.get(a.robot, "torso_link")
-    cases = []
-    for imp in impulses:
-        for d in directions:
-            s = push_spec(link, imp, d, 0.1, start)
-            push = f"{link}:{','.join(repr(float(f)) for f in s.force)}:0.1:{start!r}"
-            for adapt in (True, False):
-                name = f"i{imp:g}_d{d:g}_{'adapt' if adapt else 'fixed'}"
-                cases.append({"robot": a.robot, "steps": a.steps, "impulse": imp, "direction": d, "adapt": adapt,
-                              "push_start_s": start, "step_timing": a.step_timing,
-                              "push": push, "out": str(a.out / "runs" / name)})
+    cases = _cases(a, impulses, directions, start)
     a.out.mkdir(parents=True, exist_ok=True)
-    results = []
-    print(f"{len(cases)} walks ({a.robot}, {a.steps} steps, push at {start:.2f} s), {a.workers} workers", file=sys.stderr)
-    with ProcessPoolExecutor(max_workers=a.workers) as pool:
-        for r in pool.map(_run, cases):
-            results.append(r)
-            print(f"  [{len(results)}/{len(cases)}] {r['impulse']:g} N·s toward {r['direction']:g}°, "
-                  f"{'adaptation' if r['adapt'] else 'fixed    '}: {'FELL' if r['fell'] else 'walked'} "
-                  f"({r['steps']} steps, {len(r['shifts'])} shifts, {r['wall_s']:.0f} s)", file=sys.stderr, flush=True)
+    results = _run_all(cases, a, start)
     rows = _table(results, impulses, directions)
     (a.out / "step_adaptation_table.md").write_text("\n".join(rows) + "\n")
     summary = {"robot": a.robot, "steps": a.steps, "push_start_s": start, "push_duration_s": 0.1, "cases": results,
@@ -189,6 +164,52 @@ def main(argv=None) -> int:
           f"without {summary['held_without']}/{summary['cases_per_mode']}; outputs in {a.out}/")
     return 0
 
+
+def _replot(a, fig_case) -> int:
+    """Redraw the figure and the table from the runs recorded in ``--out``'s metrics.json."""
+    if not (a.out / "metrics.json").is_file():
+        print(f"error: no {a.out}/metrics.json to replot (run the cases first)", file=sys.stderr)
+        return 2
+    results = json.loads((a.out / "metrics.json").read_text())["cases"]
+    pair = sorted((r for r in results if (r["impulse"], r["direction"]) == fig_case), key=lambda r: not r["adapt"])
+    if len(pair) != 2:
+        print(f"error: no runs of {fig_case} in {a.out}/metrics.json", file=sys.stderr)
+        return 2
+    _top_view(pair, a.out, float(np.load(Path(pair[0]["out"]) / "log.npz")["com"][0, 2]))
+    rows = _table(results, sorted({r["impulse"] for r in results}), sorted({r["direction"] for r in results}))
+    (a.out / "step_adaptation_table.md").write_text("\n".join(rows) + "\n")
+    print("\n".join(rows))
+    print(f"figure in {a.out}/step_adaptation.png")
+    return 0
+
+
+def _cases(a, impulses, directions, start: float) -> list[dict]:
+    """One walk per impulse, direction and adaptation on/off, pushed on the torso for 0.1 s at ``start``."""
+    link = TORSO_LINK.get(a.robot, "torso_link")
+    cases = []
+    for imp in impulses:
+        for d in directions:
+            s = push_spec(link, imp, d, 0.1, start)
+            push = f"{link}:{','.join(repr(float(f)) for f in s.force)}:0.1:{start!r}"
+            for adapt in (True, False):
+                name = f"i{imp:g}_d{d:g}_{'adapt' if adapt else 'fixed'}"
+                cases.append({"robot": a.robot, "steps": a.steps, "impulse": imp, "direction": d, "adapt": adapt,
+                              "push_start_s": start, "step_timing": a.step_timing,
+                              "push": push, "out": str(a.out / "runs" / name)})
+    return cases
+
+
+def _run_all(cases: list, a, start: float) -> list[dict]:
+    """Run the walks on ``--workers`` processes, printing each outcome as it arrives."""
+    results = []
+    print(f"{len(cases)} walks ({a.robot}, {a.steps} steps, push at {start:.2f} s), {a.workers} workers", file=sys.stderr)
+    with ProcessPoolExecutor(max_workers=a.workers) as pool:
+        for r in pool.map(_run, cases):
+            results.append(r)
+            print(f"  [{len(results)}/{len(cases)}] {r['impulse']:g} N·s toward {r['direction']:g}°, "
+                  f"{'adaptation' if r['adapt'] else 'fixed    '}: {'FELL' if r['fell'] else 'walked'} "
+                  f"({r['steps']} steps, {len(r['shifts'])} shifts, {r['wall_s']:.0f} s)", file=sys.stderr, flush=True)
+    return results
 
 if __name__ == "__main__":
     sys.exit(main())
