@@ -226,6 +226,8 @@ class ClosedFormController(Controller):
             i += m
 
     def _solve(self, prob, status: ControlStatus) -> np.ndarray:
+        """τ of the top level (29)-(30), the posture in its null space (34), then reaction-force
+        control (35)-(40). The factorization and the posture stay inline: two calls on the 1 kHz path."""
         k = self.robot.k
         # W_ε = W + ε (tr W / k) I (as regularized_energy), in LAPACK's order (no copy in dposv)
         Wr = np.array(prob.W, order="F")
@@ -256,26 +258,8 @@ class ClosedFormController(Controller):
         if top:
             self._check_actuated(prob, top, B, trW)
         tau_b = np.zeros(k) if s is None else X[:, m]
-
-        # 1. task torque (29)-(30) and the projector (32): τ = τ_b + W_ε⁻¹Bᵀ (B W_ε⁻¹ Bᵀ)⁻¹ (r − B τ_b)
-        if m:
-            WiBt = X[:, :m]
-            try:
-                if s is None:
-                    G, rhs_task = B @ WiBt, r
-                else:
-                    GB = B @ X  # [B W_ε⁻¹ Bᵀ, B τ_b]
-                    G, rhs_task = GB[:, :m], r - GB[:, m]
-                chol, x = _posv(G, rhs_task)
-                _check_pivots(chol)
-            except np.linalg.LinAlgError:
-                names = ", ".join(rows.task.name for rows in top)
-                raise SingularTaskError(
-                    f"task stack [{names}] is singular: J̄ᵀSᵀ has rank {np.linalg.matrix_rank(B)} < {m} rows "
-                    "(dependent tasks, a singular posture, or a task the contacts prevent)"
-                ) from None
-            tau = WiBt @ x
-            tau += tau_b
+        if m:  # 1. the task torque (29)-(30)
+            tau, WiBt, chol = self._task_torque(top, B, r, X, m, tau_b, s is not None)
         else:
             B = np.zeros((0, k))
             tau = tau_b
@@ -296,24 +280,51 @@ class ClosedFormController(Controller):
                 gamma0 -= WiBt @ _cho_solve(chol, B @ gamma0)
             tau = tau + gamma0
 
-        # 3. reaction-force control (35)-(40)
-        if prob.C is not None:
-            f_task = prob.F_tau @ tau + prob.f0  # (35)
-            slack = prob.d - prob.C @ f_task
-            if self.clip:
-                # nothing violated (tol = 1e-9 · scale ≥ 1e-9): τ as it is, one product done
-                if not slack.size or slack.min() >= -1e-9:
-                    status.clipped = 0
-                    status.ok = not status.relaxed
-                    self._f = (tau, f_task)
-                    return tau
-                tau = self._clip(prob, Wchol, B, tau, slack, status)
+        if prob.C is not None:  # 3. reaction-force control (35)-(40)
+            return self._reaction_forces(prob, Wchol, B, tau, status)
+        return tau
+
+    @staticmethod
+    def _task_torque(top, B, r, X, m: int, tau_b, has_bias: bool):
+        """(τ, W_ε⁻¹Bᵀ, chol(B W_ε⁻¹ Bᵀ)): the task torque (29)-(30) whose projector is (32),
+        τ = τ_b + W_ε⁻¹Bᵀ (B W_ε⁻¹ Bᵀ)⁻¹ (r − B τ_b)."""
+        WiBt = X[:, :m]
+        try:
+            if not has_bias:
+                G, rhs_task = B @ WiBt, r
             else:
+                GB = B @ X  # [B W_ε⁻¹ Bᵀ, B τ_b]
+                G, rhs_task = GB[:, :m], r - GB[:, m]
+            chol, x = _posv(G, rhs_task)
+            _check_pivots(chol)
+        except np.linalg.LinAlgError:
+            names = ", ".join(rows.task.name for rows in top)
+            raise SingularTaskError(
+                f"task stack [{names}] is singular: J̄ᵀSᵀ has rank {np.linalg.matrix_rank(B)} < {m} rows "
+                "(dependent tasks, a singular posture, or a task the contacts prevent)"
+            ) from None
+        tau = WiBt @ x
+        tau += tau_b
+        return tau, WiBt, chol
+
+    def _reaction_forces(self, prob, Wchol, B, tau, status: ControlStatus) -> np.ndarray:
+        """Reaction-force control (35)-(40): f_task (35), then τ clipped until C f ≤ d (or, with
+        clip=False, τ as it is and the status saying whether the conditions hold)."""
+        f_task = prob.F_tau @ tau + prob.f0  # (35)
+        slack = prob.d - prob.C @ f_task
+        if self.clip:
+            # nothing violated (tol = 1e-9 · scale ≥ 1e-9): τ as it is, one product done
+            if not slack.size or slack.min() >= -1e-9:
+                status.clipped = 0
+                status.ok = not status.relaxed
                 self._f = (tau, f_task)
-                if not (slack.size == 0 or slack.min() >= -1e-6 or (slack >= -1e-6 * _bound_scale(prob.d)).all()):
-                    # clip=False: still report whether the conditions hold
-                    status.ok = False
-                    status.message = "contact conditions violated (reaction-force control off: clip=False)"
+                return tau
+            return self._clip(prob, Wchol, B, tau, slack, status)
+        self._f = (tau, f_task)
+        if not (slack.size == 0 or slack.min() >= -1e-6 or (slack >= -1e-6 * _bound_scale(prob.d)).all()):
+            # clip=False: still report whether the conditions hold
+            status.ok = False
+            status.message = "contact conditions violated (reaction-force control off: clip=False)"
         return tau
 
     def _clip(self, prob, Wchol, B, tau_task, slack_task, status: ControlStatus) -> np.ndarray:

@@ -333,28 +333,14 @@ class QPController(Controller):
         return Y, r, w
 
     def _solve_levels(self, prob, C, u, l, status: ControlStatus):
+        """τ from one QP per priority level, each keeping what the levels above achieved; None
+        (and the status says why) when a level's QP fails."""
         k = self.robot.k
-        H0 = prob.W  # the energy's curvature; every level's objective is divided by η
-        self._W = H0
-        self._trace_W = H0.trace()
-        if self.regularization_scale == "level" or self.energy != "total":
-            tau_b = self.rest_torque(prob)
-            g0 = prob.W @ tau_b
-            np.negative(g0, out=g0)
-        else:  # −S M (b + g) = −W_ε τ_b: the energy's linear term, without solving for τ_b
-            tau_b = None
-            g0 = -prob.SMnle
-        self._tau_b = tau_b
+        H0, g0, tau_b = self._energy_terms(prob)
         lim = self.torque_limits
         lb, ub = (None, None) if lim is None else (-lim, lim)
         stacked_tasks = prob.stacked_tasks
-        prios = {task.priority for task in stacked_tasks}
-        if len(prios) <= 1 and not any(task.hard for task in stacked_tasks):
-            # one level of soft tasks (the usual case): the stacked rows, no TaskRows needed
-            levels = [(next(iter(prios)) if prios else 0, stacked_tasks)]
-        else:
-            tasks = prob.tasks
-            levels = [(p, [rows for rows in tasks if rows.task.priority == p]) for p in sorted(prios)]
+        levels = self._priority_levels(prob)
         lock_A = lock_b = None
         tau = None
         causes = []
@@ -375,24 +361,8 @@ class QPController(Controller):
             status.iterations += sol.iterations
             status.qp_status = sol.status
             if not sol.ok and hard:
-                # the contacts, limits and higher levels win: hard tasks become soft
-                Ys, rs, ws = self._stack_rows(prob, soft)
-                Yh, rh, wh = self._stack_rows(prob, hard, self.relax_weight)
-                if Ys is not None:
-                    Yh, rh, wh = np.concatenate([Ys, Yh]), np.concatenate([rs, rh]), np.concatenate([ws, wh])
-                Hr, gr = self._objective(H0, g0, Yh, rh, wh, tau_b)
-                A = lock_A if lock_A is not None else nolevel
-                b = lock_b if lock_b is not None else nob
-                first = sol
-                sol = self._solve_qp((li, True), QPProblem(Hr, gr, A, b, C, u, lb, ub, l))
-                status.iterations += sol.iterations
-                status.qp_status = sol.status
-                if sol.ok:
-                    status.relaxed = True
-                    names = [rows.task.name for rows in hard]
-                    cause = (self._diagnose_hard(prob, hard, lock_A, lock_b, C, u, l, lb, ub) if self.diagnose
-                             else f"{first.status}")
-                    causes.append(f"hard task(s) {names} at priority {level} relaxed: {cause}")
+                sol = self._relax_hard(prob, li, level, sol, soft, hard, lock_A, lock_b, (H0, g0, tau_b),
+                                       (C, u, l, lb, ub), status, causes)
             if not sol.ok:
                 status.ok = False
                 status.message = f"QP infeasible or failed at priority level {level} ({sol.status})"
@@ -408,6 +378,57 @@ class QPController(Controller):
         if status.relaxed:
             status.message = "; ".join(causes)
         return tau
+
+    def _energy_terms(self, prob):
+        """(H₀, g₀, τ_b): the energy's curvature W and linear term −W τ_b (−S M (b + g) without
+        solving for τ_b when the regularization is centred on it), every level's objective / η."""
+        H0 = prob.W
+        self._W = H0
+        self._trace_W = H0.trace()
+        if self.regularization_scale == "level" or self.energy != "total":
+            tau_b = self.rest_torque(prob)
+            g0 = prob.W @ tau_b
+            np.negative(g0, out=g0)
+        else:  # −S M (b + g) = −W_ε τ_b: the energy's linear term, without solving for τ_b
+            tau_b = None
+            g0 = -prob.SMnle
+        self._tau_b = tau_b
+        return H0, g0, tau_b
+
+    @staticmethod
+    def _priority_levels(prob) -> list:
+        """[(priority, tasks)] in increasing priority number; one level of the problem's stacked
+        tasks when every task is soft and at one priority (the usual case: no TaskRows needed)."""
+        stacked_tasks = prob.stacked_tasks
+        prios = {task.priority for task in stacked_tasks}
+        if len(prios) <= 1 and not any(task.hard for task in stacked_tasks):
+            return [(next(iter(prios)) if prios else 0, stacked_tasks)]
+        tasks = prob.tasks
+        return [(p, [rows for rows in tasks if rows.task.priority == p]) for p in sorted(prios)]
+
+    def _relax_hard(self, prob, li, level, first, soft, hard, lock_A, lock_b, energy, bounds, status, causes):
+        """Re-solve a level whose hard tasks made its QP fail with them as soft tasks of weight
+        ``relax_weight`` (the contacts, limits and higher levels win); record why when that succeeds."""
+        H0, g0, tau_b = energy
+        C, u, l, lb, ub = bounds
+        k = self.robot.k
+        Ys, rs, ws = self._stack_rows(prob, soft)
+        Yh, rh, wh = self._stack_rows(prob, hard, self.relax_weight)
+        if Ys is not None:
+            Yh, rh, wh = np.concatenate([Ys, Yh]), np.concatenate([rs, rh]), np.concatenate([ws, wh])
+        Hr, gr = self._objective(H0, g0, Yh, rh, wh, tau_b)
+        A = lock_A if lock_A is not None else np.zeros((0, k))
+        b = lock_b if lock_b is not None else np.zeros(0)
+        sol = self._solve_qp((li, True), QPProblem(Hr, gr, A, b, C, u, lb, ub, l))
+        status.iterations += sol.iterations
+        status.qp_status = sol.status
+        if sol.ok:
+            status.relaxed = True
+            names = [rows.task.name for rows in hard]
+            cause = (self._diagnose_hard(prob, hard, lock_A, lock_b, C, u, l, lb, ub) if self.diagnose
+                     else f"{first.status}")
+            causes.append(f"hard task(s) {names} at priority {level} relaxed: {cause}")
+        return sol
 
     # ------------------------------------------------------------ failures
     def _diagnose_hard(self, prob, hard, lock_A, lock_b, C, u, l, lb, ub) -> str:
