@@ -334,13 +334,20 @@ class QPController(Controller):
 
     def _solve_levels(self, prob, C, u, l, status: ControlStatus):
         """τ from one QP per priority level, each keeping what the levels above achieved; None
-        (and the status says why) when a level's QP fails."""
+        (and the status says why) when a level's QP fails. The levels' list stays inline: one call
+        (the energy's terms) added on the 1 kHz path."""
         k = self.robot.k
         H0, g0, tau_b = self._energy_terms(prob)
         lim = self.torque_limits
         lb, ub = (None, None) if lim is None else (-lim, lim)
         stacked_tasks = prob.stacked_tasks
-        levels = self._priority_levels(prob)
+        prios = {task.priority for task in stacked_tasks}
+        if len(prios) <= 1 and not any(task.hard for task in stacked_tasks):
+            # one level of soft tasks (the usual case): the stacked rows, no TaskRows needed
+            levels = [(next(iter(prios)) if prios else 0, stacked_tasks)]
+        else:
+            tasks = prob.tasks
+            levels = [(p, [rows for rows in tasks if rows.task.priority == p]) for p in sorted(prios)]
         lock_A = lock_b = None
         tau = None
         causes = []
@@ -394,17 +401,6 @@ class QPController(Controller):
             g0 = -prob.SMnle
         self._tau_b = tau_b
         return H0, g0, tau_b
-
-    @staticmethod
-    def _priority_levels(prob) -> list:
-        """[(priority, tasks)] in increasing priority number; one level of the problem's stacked
-        tasks when every task is soft and at one priority (the usual case: no TaskRows needed)."""
-        stacked_tasks = prob.stacked_tasks
-        prios = {task.priority for task in stacked_tasks}
-        if len(prios) <= 1 and not any(task.hard for task in stacked_tasks):
-            return [(next(iter(prios)) if prios else 0, stacked_tasks)]
-        tasks = prob.tasks
-        return [(p, [rows for rows in tasks if rows.task.priority == p]) for p in sorted(prios)]
 
     def _relax_hard(self, prob, li, level, first, soft, hard, lock_A, lock_b, energy, bounds, status, causes):
         """Re-solve a level whose hard tasks made its QP fail with them as soft tasks of weight
