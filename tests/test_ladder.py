@@ -237,10 +237,9 @@ def _arm_range_by_sampling():
     behaviour's range, taken from the two ends only."""
     import pinocchio as pin
 
-    from sims.behaviours.ladder import LADDER_DEFAULTS
-
     robot = wbc.load_robot("talos")
-    parent, offset = LADDER_DEFAULTS["talos"]["grasp_frame"]
+    grasp = robot.description.params("ladder")["grasp_frame"]
+    parent, offset = grasp["parent"], grasp["translation"]
     robot.add_frame("left_grasp", parent.replace("{side}", "left"), offset)
     m, d = robot.model, robot.model.createData()
     j = m.joints[m.getJointId("arm_left_4_joint")]

@@ -15,11 +15,12 @@ from tasks import ComTask, ContactForceTask, FrameOrientationTask, FramePoseTask
 from ...gait import min_jerk
 from ...scene import Ladder as LadderGeometry
 from ..base import Behaviour, _quat_to_rot, base_metrics
+from ..common import merged_gains
 from .collision import ladder_collisions
 from .design import RobotDimensions, check_key_postures, check_reachable
 from .forces import static_distribution
 from .metrics import climb_metrics
-from .params import ENERGY_WEIGHT, GRASPS, LADDER_DEFAULTS, LADDER_GAINS, SIDES, design_params, named, posture_reference
+from .params import ENERGY_WEIGHT, GRASPS, LADDER_GAINS, SIDES, design_params, named, posture_reference
 from .plan import ClimbPlan, Phase, SwingPath
 from .record import ClimbRecording
 
@@ -84,15 +85,13 @@ class Ladder(ClimbRecording, Behaviour):
         super().__init__(robot)
         if controller != "qp":
             raise wbc.WbcError("ladder climbing needs the QP controller (bilateral contacts, transitions, soft tasks)")
-        if robot.name not in LADDER_DEFAULTS:
-            raise wbc.WbcError(f"no ladder design for robot {robot.name!r}; available: {sorted(LADDER_DEFAULTS)}")
         if grasp not in GRASPS:
             raise wbc.WbcError(f"grasp must be one of {GRASPS}, got {grasp!r}")
         if rungs < 1:
             raise wbc.WbcError(f"rungs must be >= 1, got {rungs}")
         given = {"spacing": spacing, "rung_radius": rung_radius, "x_base": ladder_distance, "width": ladder_width,
                  "hands_above": hands_above}
-        p = design_params(robot.name, incline_deg, pace=pace, grasp=grasp, given=given, overrides=overrides)
+        p = design_params(robot, incline_deg, pace=pace, grasp=grasp, given=given, overrides=overrides)
         self.params = p
         self.rungs = int(rungs)
         self.mu = float(mu)
@@ -118,7 +117,7 @@ class Ladder(ClimbRecording, Behaviour):
             sole = robot.feet[side]
             robot.add_frame(f"{side}_rung_foot", sole, p["foot_offset"])
             # x: from the wrist toward the fingertips, y: along the rung (the fingers close about it)
-            parent, offset = p["grasp_frame"]
+            parent, offset = p["grasp_frame"]["parent"], p["grasp_frame"]["translation"]
             R = np.column_stack([np.asarray(a, float) for a in p["grasp_axes"][side]])
             robot.add_frame(f"{side}_grasp", named(parent, side), offset, R)
 
@@ -159,7 +158,7 @@ class Ladder(ClimbRecording, Behaviour):
         # the plant's ladder: the rungs the climb uses (each rung is a body PyBullet collides)
         self.ladder.n_rungs = self.rungs + p["hands_above"] + 2
         self.plan = ClimbPlan(robot, self.ladder, p, self.rungs)
-        check_key_postures(robot, self.ladder, self.plan.keys, p["key_tolerance"])
+        check_key_postures(robot, self.ladder, self.plan.keys, p["key_tolerance"], p["gripper_keyword"])
         self.duration = self.plan.nominal_duration + 1.0
         q0 = self.plan.keys[0].q
         robot.update(q0, np.zeros(robot.nv))
@@ -189,7 +188,7 @@ class Ladder(ClimbRecording, Behaviour):
 
     def _make_tasks(self, robot, p) -> None:
         """CoM, pelvis, posture, swing, knee-clearance, foot-orientation and force tasks."""
-        g = LADDER_GAINS
+        g = self.gains = merged_gains(LADDER_GAINS, p.get("gains"))
         q0 = self.plan.keys[0].q
         self.com_task = ComTask(self._com_ref, kp=g["com"]["kp"], weight=g["com"]["weight"])
         self.pelvis_task = FrameOrientationTask(p["pelvis_frame"], self.plan.keys[0].pelvis_R, name="pelvis",
@@ -438,7 +437,7 @@ class Ladder(ClimbRecording, Behaviour):
         R0, R1 = self._swing_R
         s = min_jerk(min(progress, 1.0))[0]
         R = pin.exp3(s * pin.log3(R1 @ R0.T)) @ R0
-        g = LADDER_GAINS["swing_foot" if kind == "foot" else "swing_hand"]
+        g = self.gains["swing_foot" if kind == "foot" else "swing_hand"]
         ratio = 1.0 if progress < 0.7 else max(self.landing_gain_ratio,
                                                1.0 - (1.0 - self.landing_gain_ratio) * (progress - 0.7) / 0.3)
         # compliant approach (§IV): low stiffness along the contact normal only, the placement on

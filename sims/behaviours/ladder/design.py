@@ -117,16 +117,17 @@ def joints_at_limits(model, q, tol: float = 1e-4) -> list[str]:
     return out
 
 
-def check_key_postures(robot, ladder, keys, tolerance: float) -> None:
+def check_key_postures(robot, ladder, keys, tolerance: float, gripper_keyword: str = "gripper") -> None:
     """Raise :class:`LadderOutOfReach` when the IK of a key posture leaves a hand or a foot
     farther than ``tolerance`` (m) from its rung: the message names the posture (where the feet
     and hands are), the frame and its miss, and the joints the IK left at a position limit
-    (the limit that stopped it; grippers excluded, they rest on theirs)."""
+    (the limit that stopped it; the grippers, joints named with ``gripper_keyword``, excluded:
+    they rest on theirs)."""
     for i, k in enumerate(keys):
         if k.residual <= tolerance:
             continue
         frame, miss = max((k.misses or {"?": k.residual}).items(), key=lambda kv: kv[1])
-        limits = [n for n in joints_at_limits(robot.model, k.q) if "gripper" not in n]
+        limits = [n for n in joints_at_limits(robot.model, k.q) if gripper_keyword not in n]
         st = k.stance
         where = (f"feet on rungs {st.feet['left']}/{st.feet['right']}, hands on {st.hands['left']}/{st.hands['right']}, "
                  f"CoM {st.d:.2f} m behind the rungs")

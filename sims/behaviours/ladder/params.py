@@ -1,60 +1,69 @@
-"""The ladder's design parameters per robot and the controller's gains (docs/ladder.md)."""
+"""The ladder's design parameters, read from the robot's description (its ``[ladder]`` table),
+and the controller's gains (docs/ladder.md)."""
 
 from __future__ import annotations
 
+import difflib
+
 import numpy as np
+
+import wbc
+
+from ..common import description, robot_params
 
 SIDES = ("left", "right")
 #: Hand grasps: weld (default) or ball joint.
 GRASPS = ("fixed", "point")
 
-#: Per-robot design parameters (lengths in m, times in s). Frame and joint names use
-#: ``{side}`` for "left"/"right".
-LADDER_DEFAULTS = {
-    "talos": {
-        "spacing": 0.22, "x_base": 0.30, "width": 0.90, "rung_radius": 0.02,
-        # the point of the sole that rests on the rung, from the sole frame; and the ankle's
-        # horizontal distance behind that point (the rung is under the front of the sole)
-        "foot_offset": (0.09, 0.0, -0.003), "ankle_back": 0.09,
-        "grasp_frame": ("gripper_{side}_base_link", (0.0, 0.0, -0.10)),  # between the fingers
-        "grasp_axes": {"left": ((0, 0, -1), (1, 0, 0), (0, -1, 0)), "right": ((0, 0, -1), (-1, 0, 0), (0, 1, 0))},
-        "hand_root_joint": "arm_{side}_7_joint",  # the hand: this joint's subtree (no ladder collisions)
-        "knee_frame": "leg_{side}_4_link", "torso_frame": "torso_2_link", "pelvis_frame": "base_link",
-        "elbow_frame": "arm_{side}_4_link", "elbow_back": 0.25, "keep_behind": {"head_2_link": 0.20},
-        "posture_overrides": {"arm_{side}_4_joint": -0.3},
-        "wrist_joints": ("arm_{side}_5_joint", "arm_{side}_6_joint", "arm_{side}_7_joint"),
-        # the joints that bound the limbs' segments (RobotDimensions: reach and joint-limit checks)
-        # links kept off the rungs and rails by --collisions (capsules fitted to their URDF
-        # geometry), the security and influence distances (m)
-        "collision_links": ("leg_{side}_3_link", "leg_{side}_4_link", "arm_{side}_4_link", "arm_{side}_5_link",
-                            "torso_2_link", "base_link"),
-        "collision_security": 0.01, "collision_influence": 0.06,
-        # a key posture whose hands or feet the IK leaves farther than this from their rungs
-        # refuses the ladder (m): the plant would weld a hand or land a foot off its target
-        "key_tolerance": 0.02,
-        "limb_joints": {"shoulder": "arm_{side}_2_joint", "elbow": "arm_{side}_4_joint", "wrist": "arm_{side}_5_joint",
-                        "hip": "leg_{side}_1_joint", "knee": "leg_{side}_4_joint", "ankle": "leg_{side}_5_joint"},
-        "foot_y": 0.14, "hand_y": 0.18,
-        "ground_back": 0.20,  # sole centre behind the rung line when standing on the ground
-        "d_ground": 0.20,  # CoM behind the ladder's foot when standing on the ground (over the feet)
-        "d_tall": 0.20,  # CoM behind the rung line, legs extended
-        "d_crouch": 0.36,  # CoM behind the rung line while a foot is one rung up
-        "knee_clearance": 0.03,  # knee joint this far behind the ankle when a foot is one rung up
-        "knee_clearance_tall": 0.05,  # ... and with the legs extended
-        "dy_foot": 0.04, "dy_hand": 0.05,  # lateral CoM shifts toward the limbs that stay
-        "grip_force": 450.0, "grip_moment": 25.0,
-        "line_fraction": 0.6,  # length of the foot's line contact / sole width
-        "swing_back": 0.13, "hand_back": 0.08,
-        "t_shift": 1.2, "t_foot": 1.8, "t_rise": 2.2, "t_hand_shift": 1.0, "t_hand": 1.8, "t_centre": 0.8,
-        "ramp": 0.4,
-        # a ladder leaning away (tuned at 75°): the rungs above recede, the hands need fewer rungs
-        # of reach and the knee more room, so the body leans back less while a foot moves; a
-        # shorter line under the sole keeps the centre of pressure off the line's ends: with the
-        # CoP at an end (the whole 1-hand roll moment there) the plant's sole pivots about that
-        # end (yaws by up to 30° and slides 2 cm) when a hand lets go
-        "inclined": {"d_crouch": 0.26, "line_fraction": 0.4},
-    },
-}
+#: The keys a robot's ``[ladder]`` table must have (docs/extending.md, "A robot"; the values of
+#: Talos in wbc/robots/talos.toml); any other key is refused. Optional: ``inclined`` (values blended in below 90°),
+#: ``gains`` (per-task changes of :data:`LADDER_GAINS`), ``keep_behind``, ``torso_pitch``,
+#: ``com_weight_crouch``, ``foot_y_ground``, ``gripper_keyword`` (the name fragment of the gripper
+#: joints, default "gripper"), ``hands_above``, ``pelvis_frame`` / ``torso_frame`` (default: the
+#: description's ``[frames]``). Lengths in m, times in s, ``{side}`` in a frame or
+#: joint name stands for "left" / "right".
+LADDER_KEYS = (
+    "spacing", "x_base", "width", "rung_radius", "foot_offset", "ankle_back", "grasp_frame", "grasp_axes",
+    "hand_root_joint", "knee_frame", "elbow_frame", "elbow_back", "posture_overrides", "wrist_joints",
+    "collision_links", "collision_security", "collision_influence", "key_tolerance", "limb_joints", "foot_y", "hand_y",
+    "ground_back", "d_ground", "d_tall", "d_crouch", "knee_clearance", "knee_clearance_tall", "dy_foot", "dy_hand",
+    "grip_force", "grip_moment", "line_fraction", "swing_back", "hand_back",
+    "t_shift", "t_foot", "t_rise", "t_hand_shift", "t_hand", "t_centre", "ramp",
+)
+LADDER_OPTIONAL_KEYS = ("inclined", "gains", "keep_behind", "torso_pitch", "com_weight_crouch", "foot_y_ground",
+                        "gripper_keyword", "hands_above", "pelvis_frame", "torso_frame")
+
+#: The entries the nested tables of ``[ladder]`` must have.
+_SUBKEYS = {"grasp_frame": ("parent", "translation"), "grasp_axes": SIDES,
+            "limb_joints": ("shoulder", "elbow", "hip", "knee")}
+
+
+def ladder_table(robot) -> dict:
+    """The ``[ladder]`` table of ``robot``'s description with the trunk frames of its
+    ``[frames]``; a description without one is refused (the robot has no ladder design)."""
+    desc = description(robot)
+    if "ladder" not in desc.behaviours:
+        raise wbc.WbcError(f"no ladder design for robot {robot.name!r}: its description ({desc.source or 'no file'}) "
+                           "has no [ladder] table (docs/extending.md, 'A robot')")
+    p = robot_params(robot, "ladder", required=LADDER_KEYS)
+    known = set(LADDER_KEYS) | set(LADDER_OPTIONAL_KEYS)
+    for key in p:  # a typo would otherwise leave a design value at nothing or be ignored
+        if key not in known:
+            near = difflib.get_close_matches(key, sorted(known), n=1)
+            hint = f" (did you mean {near[0]!r}?)" if near else ""
+            raise wbc.WbcError(f"{desc.source or 'robot description'}: unknown key 'ladder.{key}'{hint}")
+    for key, needs in _SUBKEYS.items():
+        missing = [k for k in needs if not isinstance(p[key], dict) or k not in p[key]]
+        if missing:
+            raise wbc.WbcError(f"{desc.source or 'robot description'}: [ladder.{key}] needs {', '.join(missing)}")
+    unknown = set(p.get("inclined", {})) - set(LADDER_KEYS)
+    if unknown:
+        raise wbc.WbcError(f"{desc.source or 'robot description'}: [ladder.inclined] blends only [ladder] values, "
+                           f"not {sorted(unknown)}")
+    p.setdefault("pelvis_frame", desc.pelvis)
+    p.setdefault("torso_frame", desc.torso)
+    p.setdefault("gripper_keyword", "gripper")
+    return p
 
 
 def named(template: str, side: str) -> str:
@@ -83,11 +92,12 @@ ENERGY_WEIGHT = 1e-3
 TIMES = ("t_shift", "t_foot", "t_rise", "t_hand_shift", "t_hand", "t_centre", "ramp")
 
 
-def design_params(robot_name: str, incline_deg: float, *, pace: float, grasp: str, given: dict, overrides: dict) -> dict:
-    """The design of ``robot_name``'s climb: its defaults, the ``"inclined"`` values blended in
+def design_params(robot, incline_deg: float, *, pace: float, grasp: str, given: dict, overrides: dict) -> dict:
+    """The design of ``robot``'s climb: its description's ``[ladder]`` table
+    (:func:`ladder_table`), the ``"inclined"`` values blended in
     linearly between 90° and 75° (those below 75°; no switch at one incline), the values
     ``given`` (None: the default) and ``overrides``, every duration scaled by ``pace``."""
-    p = dict(LADDER_DEFAULTS[robot_name])
+    p = ladder_table(robot)
     inclined = p.pop("inclined", {})
     w = min(1.0, max(0.0, (90.0 - float(incline_deg)) / 15.0))
     for key, val in inclined.items():
@@ -104,7 +114,8 @@ def design_params(robot_name: str, incline_deg: float, *, pace: float, grasp: st
 
 def posture_reference(robot, p: dict) -> tuple[np.ndarray, np.ndarray]:
     """The IK's reference posture (half-sitting with ``posture_overrides``) and its per-joint
-    weights: the wrists near their middle (room for the grasp moments), the grippers held."""
+    weights: the wrists near their middle (room for the grasp moments), the grippers (joints named
+    with ``gripper_keyword``) held."""
     q_ref = robot.q_reference("half_sitting").copy()
     w = np.full(robot.nv - 6, 0.03)
     overrides_q = {named(k, s_): v for k, v in p["posture_overrides"].items() for s_ in SIDES}
@@ -115,6 +126,6 @@ def posture_reference(robot, p: dict) -> tuple[np.ndarray, np.ndarray]:
             q_ref[jq] = overrides_q[jn]
         if jn in wrists:
             w[i] = 0.1
-        if "gripper" in jn:
+        if p["gripper_keyword"] in jn:
             w[i] = 1.0
     return q_ref, w
