@@ -6,10 +6,10 @@ import numpy as np
 
 from wbc.robot import WORLD_ALIGNED
 
-from .base import MotionTask
+from .base import FrameBinding, MotionTask
 
 
-class AxisTask(MotionTask):
+class AxisTask(FrameBinding, MotionTask):
     """A frame's z axis along the world unit vector a = ``axis``; the spin about a stays free.
 
     Two rows: the rotation's components on the rows of P = ``tangents`` (an orthonormal 2 × 3
@@ -28,14 +28,6 @@ class AxisTask(MotionTask):
         self.P = P
         self._fid = None
 
-    def bind(self, robot):
-        self._fid = robot.frame_id(self.frame)
-        return self
-
-    def _frame(self, robot):
-        if self._fid is None:
-            self.bind(robot)
-        return self._fid
 
     def error(self, robot):
         z = robot.frame_placement(self._frame(robot)).rotation[:, 2]

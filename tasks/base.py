@@ -69,6 +69,22 @@ class Task:
         return f"{type(self).__name__}({self.name!r}, dim={self.dim}, priority={self.priority}, {kind})"
 
 
+class FrameBinding:
+    """Mixin of a task on one robot frame (``self.frame``): its id resolved once, at
+    :meth:`bind` or at first use."""
+
+    _fid = None
+
+    def bind(self, robot):
+        self._fid = robot.frame_id(self.frame)
+        return self
+
+    def _frame(self, robot) -> int:
+        if self._fid is None:
+            self.bind(robot)
+        return self._fid
+
+
 class MotionTask(Task):
     """A task on a coordinate x of the robot; gives (J, J̇q̇, f*) at the current state.
 

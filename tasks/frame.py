@@ -13,7 +13,7 @@ import pinocchio as pin
 from wbc.exceptions import DimensionError
 from wbc.robot import WORLD_ALIGNED
 
-from .base import MotionTask, _vec
+from .base import FrameBinding, MotionTask, _vec
 
 
 def _rotation(value) -> np.ndarray:
@@ -25,7 +25,7 @@ def _rotation(value) -> np.ndarray:
     return R
 
 
-class _FrameTask(MotionTask):
+class _FrameTask(FrameBinding, MotionTask):
     _components: slice = slice(0, 6)  # which of the spatial vector's six (linear, angular) components
 
     def __init__(self, frame: str, dim: int, *, name=None, **kwargs):
@@ -34,14 +34,6 @@ class _FrameTask(MotionTask):
         self._fid = None
         self.target: pin.SE3 | None = None
 
-    def bind(self, robot):
-        self._fid = robot.frame_id(self.frame)
-        return self
-
-    def _frame(self, robot) -> int:
-        if self._fid is None:
-            self.bind(robot)
-        return self._fid
 
     def _ensure_target(self, robot) -> pin.SE3:
         if self.target is None:

@@ -6,10 +6,10 @@ import numpy as np
 
 from wbc.robot import WORLD_ALIGNED
 
-from .base import MotionTask
+from .base import FrameBinding, MotionTask
 
 
-class KeepBehindTask(MotionTask):
+class KeepBehindTask(FrameBinding, MotionTask):
     """One row: a frame's origin kept behind ``x_max`` along the world unit ``direction``.
 
     Coordinate x = dᵀ p (p the frame's origin, d = ``direction``, world x by default), so
@@ -29,14 +29,6 @@ class KeepBehindTask(MotionTask):
         self.margin = float(margin)
         self._fid = None
 
-    def bind(self, robot):
-        self._fid = robot.frame_id(self.frame)
-        return self
-
-    def _frame(self, robot) -> int:
-        if self._fid is None:
-            self.bind(robot)
-        return self._fid
 
     def x(self, robot) -> float:
         """dᵀ p at the robot's current state."""

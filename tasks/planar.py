@@ -7,10 +7,10 @@ import numpy as np
 from wbc.exceptions import WbcError
 from wbc.robot import WORLD_ALIGNED
 
-from .base import MotionTask
+from .base import FrameBinding, MotionTask
 
 
-class PlanarPositionTask(MotionTask):
+class PlanarPositionTask(FrameBinding, MotionTask):
     """Position of a frame's origin along chosen world directions.
 
     Coordinate x = P p (P = ``axes``, m × 3 with orthonormal rows, p the frame's origin), so
@@ -29,14 +29,6 @@ class PlanarPositionTask(MotionTask):
         self.target = None  # a world point (3,)
         self._fid = None
 
-    def bind(self, robot):
-        self._fid = robot.frame_id(self.frame)
-        return self
-
-    def _frame(self, robot):
-        if self._fid is None:
-            self.bind(robot)
-        return self._fid
 
     def set_target(self, point, velocity=None, acceleration=None) -> None:
         """World point (3,), velocity and acceleration (3,): only their in-plane parts count."""
