@@ -21,14 +21,13 @@ p95 µs of both runs and their ratio.
 
 from __future__ import annotations
 
-import argparse
 import gc
 import sys
 import time
 
 import numpy as np
 
-from .bench.timing import write_json
+from .bench.timing import bench_main
 
 CONTROLLERS = (("double_support", "qp"), ("double_support_walking", "qp"), ("double_support_walking", "inlined"))
 RESET_EVERY = 500
@@ -99,17 +98,8 @@ def format_table(result: dict) -> str:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m sims.loop_bench", description=__doc__.split("\n")[0])
-    ap.add_argument("--steps", type=int, default=2000, help="timed steps per run (default 2000)")
-    ap.add_argument("--warmup", type=int, default=200, help="untimed steps first (default 200)")
-    ap.add_argument("--repeat", type=int, default=2, help="runs per controller and mode, the lowest median kept")
-    ap.add_argument("--json", metavar="FILE", help="write the results as JSON")
-    args = ap.parse_args(argv)
-    result = run(args.steps, args.warmup, args.repeat)
-    print(format_table(result))
-    if args.json:
-        write_json(args.json, result)
-    return 0
+    return bench_main(argv, prog="python -m sims.loop_bench", doc=__doc__, run=run, format_table=format_table,
+                      steps=2000, warmup=200, repeat=2)
 
 
 if __name__ == "__main__":

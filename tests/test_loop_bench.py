@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import json
 
+import pytest
+
 from sims import loop_bench
 
 
@@ -39,3 +41,18 @@ def test_the_plant_between_steps_is_stepped_and_put_back(monkeypatch):
     ctrl, q0 = build_case(robot, "double_support", "qp")
     t = loop_bench.time_controller(robot, ctrl, q0, steps=6, warmup=2, plant=plant)
     assert len(t) == 6 and calls["step"] == 8 and calls["reset"] == 1 + 2
+
+
+def test_loop_bench_refuses_too_few_steps_as_the_collision_bench_does(capsys):
+    """A median and a p95 of fewer than 10 steps mean nothing: both benchmarks' shared command
+    line (sims.bench.timing.bench_main) refuses them, naming the option, before any timing."""
+    from sims.bench import collision
+
+    for bench_main in (loop_bench.main, collision.main):
+        with pytest.raises(SystemExit) as exc:
+            bench_main(["--steps", "9"])
+        assert exc.value.code == 2
+        assert "--steps must be >= 10" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        loop_bench.main(["--steps", "10", "--repeat", "0"])
+    assert "--repeat >= 1" in capsys.readouterr().err

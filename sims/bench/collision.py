@@ -23,14 +23,13 @@ mean number of pairs within d_i, and the ratios of the step to ``none``'s median
 
 from __future__ import annotations
 
-import argparse
 import sys
 
 import numpy as np
 import pinocchio as pin
 
 from .controllers import build_case
-from .timing import machine_info, summary, time_steps, write_json
+from .timing import bench_main, machine_info, summary, time_steps
 
 LINKS = [f"{side}_{i}_link" for side in ("leg_left", "leg_right") for i in (3, 4, 6)]
 LINKS += [f"{side}_{i}_link" for side in ("arm_left", "arm_right") for i in (3, 4, 5)]
@@ -128,19 +127,8 @@ def format_table(result: dict) -> str:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m sims.bench.collision", description=__doc__.split("\n")[0])
-    ap.add_argument("--steps", type=int, default=1000)
-    ap.add_argument("--warmup", type=int, default=100)
-    ap.add_argument("--repeat", type=int, default=3)
-    ap.add_argument("--json", default=None, help="write the result here")
-    args = ap.parse_args(argv)
-    if args.steps < 10 or args.warmup < 0 or args.repeat < 1:
-        ap.error("--steps must be >= 10, --warmup >= 0, --repeat >= 1")
-    result = run(args.steps, args.warmup, args.repeat)
-    print(format_table(result))
-    if args.json:
-        write_json(args.json, result)
-    return 0
+    return bench_main(argv, prog="python -m sims.bench.collision", doc=__doc__, run=run, format_table=format_table,
+                      steps=1000, warmup=100, repeat=3)
 
 
 if __name__ == "__main__":

@@ -7,6 +7,7 @@ in µs (``time.perf_counter``). Results are summarised as median and p95 (docs/b
 
 from __future__ import annotations
 
+import argparse
 import gc
 import json
 import os
@@ -106,3 +107,24 @@ def write_json(path: str, result: dict) -> None:
     with open(path, "w") as f:
         json.dump(result, f, indent=1)
     print(f"wrote {path}")
+
+
+def bench_main(argv, *, prog: str, doc: str, run, format_table, steps: int, warmup: int, repeat: int) -> int:
+    """The command line every timing benchmark shares: ``--steps`` (at least 10: a median and a
+    p95 need that many), ``--warmup``, ``--repeat``, ``--json FILE``; calls
+    ``run(steps, warmup, repeat)``, prints ``format_table(result)`` and writes the JSON. The
+    defaults are the benchmark's own."""
+    ap = argparse.ArgumentParser(prog=prog, description=doc.split("\n")[0])
+    ap.add_argument("--steps", type=int, default=steps, help=f"timed steps per run (default {steps}, at least 10)")
+    ap.add_argument("--warmup", type=int, default=warmup, help=f"untimed steps first (default {warmup})")
+    ap.add_argument("--repeat", type=int, default=repeat,
+                    help=f"runs per variant, round-robin, the lowest median kept (default {repeat})")
+    ap.add_argument("--json", metavar="FILE", default=None, help="write the results as JSON")
+    args = ap.parse_args(argv)
+    if args.steps < 10 or args.warmup < 0 or args.repeat < 1:
+        ap.error("--steps must be >= 10, --warmup >= 0, --repeat >= 1")
+    result = run(args.steps, args.warmup, args.repeat)
+    print(format_table(result))
+    if args.json:
+        write_json(args.json, result)
+    return 0
