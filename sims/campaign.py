@@ -58,6 +58,9 @@ SUCCESS = {
 }
 #: metrics.json keys a campaign does not keep per run (large, per contact or per step kind)
 DROP_KEYS = ("contacts", "controller_time_bound_us", "controller_time_replayed_by_step_us")
+#: test hook: the process executing a run whose ``--seed`` is in this comma-separated list
+#: exits at once (``os._exit``), as a worker that dies does (tests/test_campaign.py)
+EXIT_SEEDS_ENV = "SIMS_CAMPAIGN_TEST_EXIT_SEEDS"
 
 
 def succeeded(criterion: str, m: dict) -> bool:
@@ -143,6 +146,9 @@ def run_argv(behaviour: str, passthrough: list, robot: str, seed: int, params: d
 def execute_run(argv: list, out: str | None = None) -> dict:
     """One run (in a Ray worker, or in this process): its compact metrics, or its error."""
     t0 = time.perf_counter()
+    exit_seeds = os.environ.get(EXIT_SEEDS_ENV)
+    if exit_seeds and "--seed" in argv and argv[list(argv).index("--seed") + 1] in exit_seeds.split(","):
+        os._exit(70)
     try:
         from .cli import build_parser, run_once
 

@@ -196,3 +196,87 @@ def test_integer_options_are_sampled_as_integers(tmp_path):
     assert campaign._check_runs(args, [], parse_sample(args.sample)) == ("talos", {"steps"})
     with pytest.raises(WbcError, match="no integer"):
         campaign._check_runs(args, [], {"steps": (2.2, 2.8)})
+
+
+def test_a_run_whose_worker_process_dies_is_recorded_as_crashed_on_ray(tmp_path, monkeypatch, capsys):
+    """A real Ray worker dies inside a run (the test hook ``EXIT_SEEDS_ENV``: ``os._exit`` in the
+    worker executing run 1): that run is recorded ``crashed``, the campaign finishes the others
+    and ``--resume`` (here serial, the hook off) runs the crashed one again."""
+    out = tmp_path / "die"
+    argv = ["campaign", "stand", "--runs", "3", "--workers", "2", "--seed", "5", "--duration", "0.05", "--out", str(out)]
+    doomed = plan_runs(5, 3, {})[1]["seed"]
+    monkeypatch.setenv(campaign.EXIT_SEEDS_ENV, str(doomed))  # the local Ray's workers inherit it
+    assert main(argv) == 0
+    data = json.loads((out / "campaign.json").read_text())
+    status = [r["status"] for r in data["runs"]]
+    assert status == ["done", "crashed", "done"], data["runs"][1].get("error")
+    assert not data["runs"][1]["success"] and data["runs"][1]["error"]
+    assert data["summary"]["runs_crashed"] == 1 and data["summary"]["runs_done"] == 2
+    monkeypatch.delenv(campaign.EXIT_SEEDS_ENV)
+    capsys.readouterr()
+    assert main(argv + ["--resume", "--serial"]) == 0
+    assert "2 already recorded, 1 to run" in capsys.readouterr().err
+    assert [r["status"] for r in json.loads((out / "campaign.json").read_text())["runs"]] == ["done"] * 3
+
+
+def _free_ports(n):
+    import socket
+
+    socks = [socket.socket() for _ in range(n)]
+    for s in socks:
+        s.bind(("127.0.0.1", 0))
+    ports = [s.getsockname()[1] for s in socks]
+    for s in socks:
+        s.close()
+    return ports
+
+
+def test_a_campaign_on_a_ray_cluster_through_its_client_address(tmp_path):
+    """``--address ray://HOST:PORT``: a Ray head started here (its own temp dir and ports, its
+    workers importing this tree), the campaign connected to it through Ray Client; the head is
+    stopped after (its process group, not ``ray stop``, which would stop every Ray on the machine)."""
+    import os
+    import signal
+    import socket
+    import subprocess
+    import time
+    from pathlib import Path
+
+    root = str(Path(campaign.__file__).resolve().parent.parent)
+    gcs, client, dash_listen, dash_grpc, metrics, env_agent = _free_ports(6)
+    temp = Path("/tmp") / f"rayt{os.getpid()}"  # Ray's socket paths must stay short
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([root, os.environ.get("PYTHONPATH", "")]).rstrip(os.pathsep),
+           "RAY_USAGE_STATS_ENABLED": "0"}
+    head = subprocess.Popen(["ray", "start", "--head", "--block", f"--port={gcs}", f"--ray-client-server-port={client}",
+                             "--num-cpus=2", "--include-dashboard=false", f"--dashboard-agent-listen-port={dash_listen}",
+                             f"--dashboard-agent-grpc-port={dash_grpc}", f"--metrics-export-port={metrics}",
+                             f"--runtime-env-agent-port={env_agent}", f"--temp-dir={temp}", "--disable-usage-stats"],
+                            env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 60
+        while True:
+            try:
+                socket.create_connection(("127.0.0.1", client), timeout=1).close()
+                break
+            except OSError:
+                if head.poll() is not None or time.monotonic() > deadline:
+                    raise AssertionError("the Ray head did not start: " + head.stdout.read().decode()[-2000:]) from None
+                time.sleep(0.5)
+        out = tmp_path / "client"
+        assert main(["campaign", "stand", "--runs", "2", "--seed", "3", "--duration", "0.05", "--address",
+                     f"ray://127.0.0.1:{client}", "--keep-runs", "--out", str(out)]) == 0
+        data = json.loads((out / "campaign.json").read_text())
+        assert [r["status"] for r in data["runs"]] == ["done", "done"], [r.get("error") for r in data["runs"]]
+        assert [r["seed"] for r in data["runs"]] == [p["seed"] for p in plan_runs(3, 2, {})]
+        for r in data["runs"]:  # each run wrote its folder (the head's workers are on this machine)
+            assert (out / "runs" / f"{r['index']:04d}" / "metrics.json").is_file()
+    finally:
+        os.killpg(head.pid, signal.SIGTERM)
+        try:
+            head.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            os.killpg(head.pid, signal.SIGKILL)
+            head.wait()
+        import shutil
+
+        shutil.rmtree(temp, ignore_errors=True)
