@@ -325,6 +325,22 @@ class WalkingPattern:
                 acc[:2] += delta * (ddm / Tm**2 - ddq / T**2)
         return FootState(pos, vel, acc, y0 + dy * q, dy * dq / T, dy * ddq / T**2)
 
+    def foot_yaw(self, side, t) -> float:
+        """``foot_pose(side, t).yaw`` alone, by the same arithmetic (the same float), without
+        the arrays: the walk reads both feet's yaw at every control step."""
+        t = float(t)
+        i = bisect.bisect_right(self._lift[side], t) - 1
+        if i < 0:
+            return self.initial_feet[side][1]
+        t0, t1, (_, y0), (_, y1) = self._swings[side][i]
+        if t >= t1:
+            return y1
+        retimed = self._swing_retimed.get((side, i))
+        if retimed is not None and t >= retimed[0]:
+            return _retimed_swing(retimed, t).yaw
+        q = _minjerk(min((t - t0) / (t1 - t0) / self.swing_horizontal_fraction, 1.0))[0]
+        return y0 + _wrap(y1 - y0) * q
+
     # ------------------------------------------------------- step adaptation
     def dcm(self, t) -> np.ndarray:
         """Divergent component of motion of the reference, xi = c + c_d / omega (2,),

@@ -157,7 +157,10 @@ class Runner:
         wall0 = time.perf_counter()
         next_report = 0.1
         pc = time.perf_counter
-        loop = np.zeros(5)  # seconds in: state read, behaviour, controller, logging, plant step
+        # seconds in: state read, behaviour, controller, logging, plant step, and the model update the
+        # behaviour did for the controller (in the behaviour's interval, counted in the controller's
+        # own time as ``model_update_before``: moved from the one to its own part)
+        loop = np.zeros(6)
         for i in range(n_steps):
             t = i * cfg.dt
             if i % cfg.control_period == 0:
@@ -177,7 +180,9 @@ class Runner:
                     if cfg.stop_on_fall:
                         break
                 t4 = pc()
-                loop[:4] += (t1 - t0, t2 - t1, t3 - t2, t4 - t3)
+                model = res.status.timings_us.get("model_update_before", 0.0) * 1e-6
+                loop[:4] += (t1 - t0, t2 - t1 - model, t3 - t2, t4 - t3)
+                loop[5] += model
             t5 = pc()
             plant.step(tau)
             loop[4] += pc() - t5
@@ -214,9 +219,11 @@ class Runner:
         if before is not None:
             metrics.update(_baseline_metrics(before, after, metrics))
         n_done = max(1, len(log.rows["t"]))
-        # mean wall time per control step of each part of the loop (what the real-time factor is made of)
+        # mean wall time per control step of each part of the loop (what the real-time factor is made of);
+        # "model_update": the robot's update at the step's state, done by the behaviour before the
+        # controller's call (the controller's step counts it, docs/benchmark.md), not in "behaviour"
         metrics["loop_time_us"] = {k: float(x / n_done * 1e6) for k, x in
-                                   zip(("state", "behaviour", "controller", "logging", "plant_step"), loop)}
+                                   zip(("state", "behaviour", "controller", "logging", "plant_step", "model_update"), loop)}
         metrics["perturbations"] = self.perturbations.record()
         return metrics
 

@@ -267,3 +267,21 @@ def test_scalar_zmp_reference_equals_the_vectorised_one(walk):
     ref = np.array([walk.zmp_reference(t) for t in ts])
     np.testing.assert_allclose(ref[:, :2], xy, rtol=0, atol=1e-12)
     assert np.all(ref[:, 2] == walk.z_ground)
+
+
+def test_foot_yaw_is_foot_pose_yaw_to_the_bit():
+    """The walk reads the feet's yaw alone at every control step (``foot_yaw``): the same float
+    as ``foot_pose(...).yaw`` before the first swing, in swings, after them, on a turning walk
+    whose footsteps were shifted and one of whose swings was re-timed."""
+    st = plan_footsteps(LEFT, RIGHT, 6, 0.1, turn=np.pi / 2, first_side="left")
+    wp = WalkingPattern(st, LEFT, RIGHT, z_c=ZC, swing_horizontal_fraction=0.8)
+    wp.shift_footsteps(1, [0.02, -0.01], 2.0)  # step 1 (right) moved during its swing
+    ph = wp.phase(2.4)
+    wp.retime_step(ph.step_index, ph.t_end - 0.1, 2.4)  # and landed 0.1 s earlier
+    assert wp._swing_shifts and wp._swing_retimed  # both special paths of foot_pose are in the samples
+    ts = np.arange(0.0, wp.duration + 0.5, 0.0007)
+    for s in ("left", "right"):
+        got = np.array([wp.foot_yaw(s, t) for t in ts])
+        want = np.array([wp.foot_pose(s, t).yaw for t in ts])
+        assert np.array_equal(got, want), s
+    assert len({wp.foot_yaw("right", t) for t in ts}) > 100  # the yaw does move

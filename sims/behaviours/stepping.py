@@ -125,6 +125,7 @@ class Stepping:
         self._descend = {"left": 0.0, "right": 0.0}
         self.touchdowns: list[dict] = []
         self._swing_ref = {s: feet[s].translation.copy() for s in feet}
+        self._trunk_yaw = None  # the yaw the trunk's orientation targets were last set for
 
     # ------------------------------------------------------------------ set-up
     def _plan(self, feet, step_width, turn_deg, gait) -> None:
@@ -189,10 +190,12 @@ class Stepping:
         c = self.pattern.com(t)
         self.com_ref = c.pos
         self.com.set_target(c.pos, c.vel, c.acc)
-        yaw = 0.5 * (self.pattern.foot_pose("left", t).yaw + self.pattern.foot_pose("right", t).yaw)
-        turn = rot_z(yaw - 0.5 * (self.yaw0["left"] + self.yaw0["right"]))
-        for task in self.orientation_tasks:
-            task.set_target(turn @ self.R0[task.name])
+        yaw = 0.5 * (self.pattern.foot_yaw("left", t) + self.pattern.foot_yaw("right", t))
+        if yaw != self._trunk_yaw:  # the same yaw, the same targets (walking straight: every step)
+            turn = rot_z(yaw - 0.5 * (self.yaw0["left"] + self.yaw0["right"]))
+            for task in self.orientation_tasks:
+                task.set_target(turn @ self.R0[task.name])
+            self._trunk_yaw = yaw
 
     def _plan_liftoff(self, side, t, ph) -> None:
         """In the double support before this foot's swing: ramp its contact out over the last
