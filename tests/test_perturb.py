@@ -203,6 +203,35 @@ def test_state_noise_statistics_and_what_stays_exact():
     np.testing.assert_array_equal(p.true_state()[0], stub.q)
 
 
+@pytest.mark.parametrize("sigmas", [(0.01, 0.2, 0.05, 0.03), (0.0, 0.2, 0.05, 0.0), (0.01, 0.0, 0.0, 0.03)])
+def test_state_noise_is_the_generators_normal_draws_in_their_documented_order(sigmas):
+    """What a run reads is a function of its seed (sims.perturb): per control step, from the
+    run's generator, N(0, σ_q²) for the joint positions, then N(0, σ_v²) for the joint
+    velocities, N(0, σ_θ²) for the base rotation and N(0, σ_ω²) for the gyro, each drawn only
+    when its σ > 0. The reference draws them one ``rng.normal`` call at a time; the plant's
+    state must be those numbers to the bit."""
+    stub = StubPlant(nq=7 + 8, nv=6 + 8)
+    sq, sv, st, sw = sigmas
+    p = PerturbedPlant(stub, np.random.default_rng(11), state_noise=sigmas)
+    ref = np.random.default_rng(11)
+    for _ in range(50):
+        q, v = p.state()
+        want_q, want_v = stub.q.copy(), stub.v.copy()
+        if sq > 0:
+            want_q[7:] += ref.normal(0.0, sq, 8)
+        if sv > 0:
+            want_v[6:] += ref.normal(0.0, sv, 8)
+        if st > 0:
+            R = pin.Quaternion(want_q[6], *want_q[3:6]).toRotationMatrix() @ pin.exp3(ref.normal(0.0, st, 3))
+            want_q[3:7] = pin.Quaternion(R).coeffs()
+        if sw > 0:
+            want_v[3:6] += ref.normal(0.0, sw, 3)
+        np.testing.assert_array_equal(q, want_q)
+        np.testing.assert_array_equal(v, want_v)
+        ref.normal(0.0, 1.0, 5)  # the plant's own later draws (torque noise) share the stream
+        p._rng.normal(0.0, 1.0, 5)
+
+
 def test_random_pushes_are_drawn_from_their_distribution():
     rp = RandomPushes.parse("400:30:0.2:1,3:base_link")
     pushes = rp.draw(np.random.default_rng(1), 5.0, "torso_2_link")
