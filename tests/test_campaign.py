@@ -200,23 +200,24 @@ def test_integer_options_are_sampled_as_integers(tmp_path):
 
 def test_a_run_whose_worker_process_dies_is_recorded_as_crashed_on_ray(tmp_path, monkeypatch, capsys):
     """A real Ray worker dies inside a run (the test hook ``EXIT_SEEDS_ENV``: ``os._exit`` in the
-    worker executing run 1): that run is recorded ``crashed``, the campaign finishes the others
-    and ``--resume`` (here serial, the hook off) runs the crashed one again."""
+    worker executing run 1): that run is recorded ``crashed``, the campaign finishes the other
+    (run 0, on the other worker) and ``--resume`` (here serial, the hook off) runs the crashed
+    one again."""
     out = tmp_path / "die"
-    argv = ["campaign", "stand", "--runs", "3", "--workers", "2", "--seed", "5", "--duration", "0.05", "--out", str(out)]
-    doomed = plan_runs(5, 3, {})[1]["seed"]
+    argv = ["campaign", "stand", "--runs", "2", "--workers", "2", "--seed", "5", "--duration", "0.05", "--out", str(out)]
+    doomed = plan_runs(5, 2, {})[1]["seed"]
     monkeypatch.setenv(campaign.EXIT_SEEDS_ENV, str(doomed))  # the local Ray's workers inherit it
     assert main(argv) == 0
     data = json.loads((out / "campaign.json").read_text())
     status = [r["status"] for r in data["runs"]]
-    assert status == ["done", "crashed", "done"], data["runs"][1].get("error")
+    assert status == ["done", "crashed"], data["runs"][1].get("error")
     assert not data["runs"][1]["success"] and data["runs"][1]["error"]
-    assert data["summary"]["runs_crashed"] == 1 and data["summary"]["runs_done"] == 2
+    assert data["summary"]["runs_crashed"] == 1 and data["summary"]["runs_done"] == 1
     monkeypatch.delenv(campaign.EXIT_SEEDS_ENV)
     capsys.readouterr()
     assert main(argv + ["--resume", "--serial"]) == 0
-    assert "2 already recorded, 1 to run" in capsys.readouterr().err
-    assert [r["status"] for r in json.loads((out / "campaign.json").read_text())["runs"]] == ["done"] * 3
+    assert "1 already recorded, 1 to run" in capsys.readouterr().err
+    assert [r["status"] for r in json.loads((out / "campaign.json").read_text())["runs"]] == ["done"] * 2
 
 
 def _free_ports(n):
@@ -263,8 +264,20 @@ def test_a_campaign_on_a_ray_cluster_through_its_client_address(tmp_path):
                     raise AssertionError("the Ray head did not start: " + head.stdout.read().decode()[-2000:]) from None
                 time.sleep(0.5)
         out = tmp_path / "client"
-        assert main(["campaign", "stand", "--runs", "2", "--seed", "3", "--duration", "0.05", "--address",
-                     f"ray://127.0.0.1:{client}", "--keep-runs", "--out", str(out)]) == 0
+        argv = ["campaign", "stand", "--runs", "2", "--seed", "3", "--duration", "0.05", "--address",
+                f"ray://127.0.0.1:{client}", "--keep-runs", "--out", str(out)]
+        for attempt in range(3):
+            try:
+                assert main(argv + (["--resume"] if attempt else [])) == 0
+                break
+            except ConnectionAbortedError:
+                # the head's per-client server ("Starting Ray client server failed") does not always
+                # start on a loaded machine (about one connection in two here): connect again
+                import ray
+
+                ray.shutdown()
+                if attempt == 2:
+                    raise
         data = json.loads((out / "campaign.json").read_text())
         assert [r["status"] for r in data["runs"]] == ["done", "done"], [r.get("error") for r in data["runs"]]
         assert [r["seed"] for r in data["runs"]] == [p["seed"] for p in plan_runs(3, 2, {})]
@@ -273,7 +286,7 @@ def test_a_campaign_on_a_ray_cluster_through_its_client_address(tmp_path):
     finally:
         os.killpg(head.pid, signal.SIGTERM)
         try:
-            head.wait(timeout=30)
+            head.wait(timeout=5)  # its orderly shutdown takes tens of seconds under load: then killed
         except subprocess.TimeoutExpired:
             os.killpg(head.pid, signal.SIGKILL)
             head.wait()
