@@ -258,7 +258,7 @@ class PerturbedPlant:
                              _pending=deque(), applied_torque=None, _floating=bool(floating_base))
         sq, sv, *rest = (float(x) for x in state_noise)
         st, sw = rest if rest else (sq, sv)
-        self.__dict__.update(_sigma=(sq, sv, st, sw), _noisy_state=any(x > 0 for x in (sq, sv, st, sw)), _draws=None)
+        self.__dict__.update(_sigma=(sq, sv, st, sw), _noisy_state=any(x > 0 for x in (sq, sv, st, sw)))
 
     def __getattr__(self, name):
         return getattr(self._plant, name)
@@ -273,46 +273,25 @@ class PerturbedPlant:
     def true_state(self):
         return self._plant.state()
 
-    def _draw_plan(self, nq: int, nv: int):
-        """The state noise's draws in their order (joint positions, joint velocities, base
-        orientation, base angular velocity; those with σ > 0): (σ per draw, a slice of one
-        standard-normal vector per draw, the vector's length)."""
-        sq, sv, st, sw = self._sigma
-        j0q, j0v = (7, 6) if self._floating else (0, 0)
-        sizes = (("q", sq, nq - j0q), ("v", sv, nv - j0v)) + ((("ori", st, 3), ("gyro", sw, 3)) if self._floating else ())
-        plan, n = {}, 0
-        for name, sigma, size in sizes:
-            if sigma > 0:
-                plan[name] = (sigma, slice(n, n + size))
-                n += size
-        return plan, n
-
     def state(self):
         q, v = self._plant.state()
         if not self._noisy_state:
             return q, v
-        if self._draws is None:
-            self.__dict__["_draws"] = self._draw_plan(q.size, v.size)
-        plan, n = self._draws
-        # one standard-normal vector for the step's draws, each scaled by its σ: the same
-        # numbers as one rng.normal(0, σ, size) per draw in this order (Generator.normal is
-        # loc + σ z on the same stream), one call instead of four
-        z = self._rng.standard_normal(n)
+        sq, sv, st, sw = self._sigma
+        rng = self._rng
         q, v = q.copy(), v.copy()
         j0q, j0v = (7, 6) if self._floating else (0, 0)
-        d = plan.get("q")
-        if d is not None:
-            q[j0q:] += d[0] * z[d[1]]
-        d = plan.get("v")
-        if d is not None:
-            v[j0v:] += d[0] * z[d[1]]
-        d = plan.get("ori")
-        if d is not None:
-            R = pin.Quaternion(q[6], q[3], q[4], q[5]).toRotationMatrix() @ pin.exp3(d[0] * z[d[1]])
-            q[3:7] = pin.Quaternion(R).coeffs()
-        d = plan.get("gyro")
-        if d is not None:
-            v[3:6] += d[0] * z[d[1]]
+        if sq > 0:
+            q[j0q:] += rng.normal(0.0, sq, q.size - j0q)
+        if sv > 0:
+            v[j0v:] += rng.normal(0.0, sv, v.size - j0v)
+        if self._floating:
+            if st > 0:
+                R = pin.Quaternion(q[6], q[3], q[4], q[5]).toRotationMatrix() @ pin.exp3(rng.normal(0.0, st, 3))
+                xyzw = pin.Quaternion(R).coeffs()
+                q[3:7] = xyzw
+            if sw > 0:
+                v[3:6] += rng.normal(0.0, sw, 3)
         return q, v
 
     def step(self, tau_k) -> None:
