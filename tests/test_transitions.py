@@ -240,3 +240,105 @@ def test_infinite_f_max_and_bad_arguments(robot):
     other.ramp_out(right, 0.0, 0.1)
     other.update(ctrl, 0.0)
     assert "skipped" in other.events[-1][2]
+
+
+def min_jerk(x):
+    """The minimum-jerk profile's closed form, written independently of PROFILES."""
+    x = min(max(x, 0.0), 1.0)
+    return x**3 * (10.0 - 15.0 * x + 6.0 * x * x)
+
+
+def test_min_jerk_profile_is_the_closed_form_with_flat_ends():
+    """PROFILES["min_jerk"] is 10x³ − 15x⁴ + 6x⁵: 0 and 1 at the ends, ½ at the middle (odd
+    symmetry about it), and its first and second derivatives vanish at both ends (central
+    differences of step h: O(h²) there, against p'(½) = 15/8)."""
+    p = wbc.transitions.PROFILES["min_jerk"]
+    for x in np.linspace(0.0, 1.0, 11):  # 1e-14: a few ulps of terms up to 15 in size
+        assert p(x) == pytest.approx(min_jerk(x), abs=1e-14)
+        assert p(x) + p(1.0 - x) == pytest.approx(1.0, abs=1e-14)
+    assert p(0.0) == 0.0 and p(1.0) == 1.0 and p(0.5) == 0.5
+    h = 1e-4
+    for x0 in (0.0, 1.0):
+        d1 = (p(x0 + h) - p(x0 - h)) / (2 * h)
+        d2 = (p(x0 + h) - 2 * p(x0) + p(x0 - h)) / h**2
+        assert abs(d1) < 1e-6 and abs(d2) < 1e-3
+    assert (p(0.5 + h) - p(0.5 - h)) / (2 * h) == pytest.approx(15.0 / 8.0, rel=1e-6)
+
+
+@pytest.mark.parametrize("mode", ["load", "activation"])
+def test_an_event_started_ramp_in_starts_at_the_next_update(robot, mode):
+    """ramp_in(start=None): nothing until the next update; that update adds the contact and
+    its time becomes the ramp's start, from which the activation follows the minimum-jerk
+    profile to 1 (load mode: the bound from min_force, a_start = min_force / to_force)."""
+    left, right = foot_contact(robot, "left"), foot_contact(robot, "right")
+    ctrl = wbc.QPController(robot, [left], [])
+    sched = ContactSchedule("min_jerk", mode=mode, time_tolerance=0.5 * DT)
+    sched.update(ctrl, 0.5)
+    tr = sched.ramp_in(right, None, 0.1, to_force=500.0)
+    assert tr.start is None and right not in ctrl.contacts and sched.running(right) is tr
+    t0 = 0.501  # the next control step
+    events = sched.update(ctrl, t0)
+    assert tr.start == t0 and right in ctrl.contacts and any(e[2] == "added" for e in events)
+    a0 = 1.0 / 500.0 if mode == "load" else 0.0  # load mode: the bound starts at min_force = 1 N
+    assert right.activation == pytest.approx(a0, abs=1e-12)
+    for k in (13, 50, 77, 99):
+        t = t0 + k * DT
+        sched.update(ctrl, t)
+        assert right.activation == pytest.approx(a0 + (1.0 - a0) * min_jerk(k / 100), abs=1e-9)
+    assert tr.state == "running"
+    sched.update(ctrl, t0 + 100 * DT)
+    assert tr.state == "done" and right.activation == 1.0 and sched.running(right) is None
+    if mode == "load":
+        assert right.f_max == foot_contact(robot, "right").f_max  # restored after the ramp
+
+
+@pytest.mark.parametrize("mode", ["load", "activation"])
+def test_an_event_started_ramp_in_cancels_a_running_ramp_out_without_a_jump(robot, mode):
+    """A ramp-in asked for (start=None) while the contact ramps out: at the next update the
+    ramp-out is cancelled and the ramp-in resumes from the bound where it was (no jump of the
+    upper bound a·f_max), reaching the full bound at its end; the contact is never removed."""
+    left, right = foot_contact(robot, "left"), foot_contact(robot, "right", f_max=1200.0)
+    ctrl = wbc.QPController(robot, [left, right], [])
+    sched = ContactSchedule("min_jerk", mode=mode, time_tolerance=0.5 * DT)
+    out = sched.ramp_out(right, 1.0, 0.2, from_force=400.0)
+    bounds = []
+    for k in range(101):  # half the ramp-out
+        sched.update(ctrl, 1.0 + k * DT)
+        bounds.append(right.activation * right.f_max)
+    ref = 400.0 if mode == "load" else 1200.0
+    assert bounds[-1] == pytest.approx(ref * (1.0 - min_jerk(0.5)), rel=1e-9)
+    tr = sched.ramp_in(right, None, 0.1)
+    events = sched.update(ctrl, 1.101)
+    assert out.state == "cancelled" and any("cancelled" in e[2] for e in events)
+    assert tr.start == 1.101 and right in ctrl.contacts
+    # one step of the ramp-in from the ramp-out's last bound: a small change, not a jump to 0 or to the full bound
+    step = abs(right.activation * right.f_max - bounds[-1])
+    assert step < 0.01 * ref
+    for k in range(1, 101):
+        sched.update(ctrl, 1.101 + k * DT)
+    assert tr.state == "done" and right.activation == 1.0 and right.f_max == 1200.0 and right in ctrl.contacts
+
+
+def test_an_event_started_ramp_out_removes_the_contact_at_its_end(robot):
+    """ramp_out(start=None), activation mode: from the next update the activation runs
+    1 − p(x) and the contact goes at the update nearest start + duration (time_tolerance:
+    half a period), with ``then_add`` added."""
+    left, right = foot_contact(robot, "left"), foot_contact(robot, "right")
+    swing = FramePoseTask(robot.feet["right"], name="right_swing")
+    ctrl = wbc.QPController(robot, [left, right], [])
+    sched = ContactSchedule("min_jerk", mode="activation", time_tolerance=0.5 * DT)
+    tr = sched.ramp_out(right, None, 0.05, then_add=(swing,))
+    t0 = 2.0
+    for k in range(50):
+        sched.update(ctrl, t0 + k * DT)
+        assert right.activation == pytest.approx(1.0 - min_jerk(k / 50), abs=1e-9)
+        assert right in ctrl.contacts
+    assert tr.start == t0
+    sched.update(ctrl, t0 + 50 * DT)
+    assert right not in ctrl.contacts and swing in ctrl.tasks and tr.removed_at == pytest.approx(t0 + 0.05)
+
+
+def test_event_start_refuses_bad_durations(robot):
+    sched = ContactSchedule("min_jerk")
+    with pytest.raises(wbc.WbcError, match="right_sole.*duration"):
+        sched.ramp_in(foot_contact(robot, "right", name="right_sole"), None, 0.0)

@@ -1,10 +1,12 @@
-"""Contact transitions (§IV): force limits ramped on make and break, driven by time.
+"""Contact transitions (§IV): force limits ramped on make and break, on the clock or on events.
 
 A contact's ``activation`` a scales its normal-force bounds (and with them the friction, CoP and
 torsion bounds); :class:`ContactSchedule` ramps it out from the load the contact carries and in
 to a given load, several contacts at once (docs/controllers.md, "Contact transitions"). With
 ``mode="activation"`` it ramps the activation alone (1 → 0 out, 0 → 1 in, never below
-``min_activation``) against the contact's own f_max, the removal at the ramp's end.
+``min_activation``) against the contact's own f_max, the removal at the ramp's end. A ramp
+starts at a given time, or (``start=None``) at the first update after it is asked for: a ramp-in
+on a touch-down the plant has just reported.
 
 Use::
 
@@ -22,9 +24,15 @@ from dataclasses import dataclass
 
 from .exceptions import WbcError
 
+#: The ramp profiles p(x), x ∈ [0, 1] the ramp's progress, p(0) = 0, p(1) = 1; the activation is
+#: a_start + (a_end − a_start) p(x). ``"smoothstep"`` 3x² − 2x³ and ``"cosine"`` (1 − cos πx)/2:
+#: p'(0) = p'(1) = 0, no kink in the bounds at either end; ``"min_jerk"`` 10x³ − 15x⁴ + 6x⁵
+#: (the minimum-jerk profile): p' and p'' vanish at both ends, the bounds' rate and its
+#: derivative start and end at zero; ``"linear"`` x (kinks at both ends, for comparison).
 PROFILES = {
     "smoothstep": lambda x: x * x * (3.0 - 2.0 * x),
     "cosine": lambda x: 0.5 * (1.0 - math.cos(math.pi * x)),
+    "min_jerk": lambda x: 10 * x**3 - 15 * x**4 + 6 * x**5,  # the expression of sims.gait.min_jerk
     "linear": lambda x: x,
 }
 
@@ -33,11 +41,12 @@ PROFILES = {
 class Transition:
     """One ramp of a contact's activation from ``a_start`` to ``a_end`` over [start, start +
     duration] with f_max held at ``f_max_ramp``; ``kind`` is ``"out"`` (then removal) or
-    ``"in"`` (after adding the contact)."""
+    ``"in"`` (after adding the contact). ``start`` None: at the first update after the ramp
+    was asked for (set then)."""
 
     contact: object
     kind: str
-    start: float
+    start: float | None
     duration: float
     force: float | None = None  # from_force / to_force; None: decided at start
     state: str = "pending"  # pending → running → done (or cancelled)
@@ -54,6 +63,7 @@ class Transition:
         return self.start + self.duration
 
     def activation(self, t: float, profile) -> float:
+        """a(t) = a_start + (a_end − a_start) p(x), x = (t − start) / duration clamped to [0, 1]."""
         x = min(max((t - self.start) / self.duration, 0.0), 1.0)
         return self.a_start + (self.a_end - self.a_start) * profile(x)
 
@@ -64,7 +74,8 @@ class ContactSchedule:
 
     Parameters
     ----------
-    profile : ``"smoothstep"`` (default), ``"cosine"`` or ``"linear"`` (kinks at both ends).
+    profile : ``"smoothstep"`` (default), ``"cosine"``, ``"min_jerk"`` or ``"linear"``
+        (:data:`PROFILES`, the formulas).
     min_force : N; a ramp-in starts with its upper bound here, a ramp-out removes the contact
         once its upper bound is below it (``mode="load"``).
     mode : ``"load"`` (default): f_max is held at the reference force during a ramp and the
@@ -101,28 +112,34 @@ class ContactSchedule:
     def _add(self, contact, kind, start, duration, force, tasks=()) -> Transition:
         if not hasattr(contact, "activation") or not hasattr(contact, "f_max"):
             raise WbcError(f"a transition needs a Contact, got {contact!r}")
-        if not (math.isfinite(start) and math.isfinite(duration) and duration > 0):
-            raise WbcError(f"transition of {contact.name!r}: need a finite start and duration > 0, got {start}, {duration}")
+        if not ((start is None or math.isfinite(start)) and math.isfinite(duration) and duration > 0):
+            raise WbcError(f"transition of {contact.name!r}: need a finite start (or None: at the next update) "
+                           f"and duration > 0, got {start}, {duration}")
         if force is not None and not (math.isfinite(force) and force > 0):
             raise WbcError(f"transition of {contact.name!r}: the reference force must be finite and > 0, got {force}")
-        tr = Transition(contact, kind, float(start), float(duration), None if force is None else float(force), tasks=tuple(tasks))
+        tr = Transition(contact, kind, None if start is None else float(start), float(duration),
+                        None if force is None else float(force), tasks=tuple(tasks))
         self.transitions.append(tr)
-        self.transitions.sort(key=lambda x: x.start)
+        # by start time (stable: same-time ramps in the order asked); an event-started one is due now
+        self.transitions.sort(key=lambda x: -math.inf if x.start is None else x.start)
         return tr
 
-    def ramp_out(self, contact, start: float, duration: float, *, from_force: float | None = None,
+    def ramp_out(self, contact, start: float | None, duration: float, *, from_force: float | None = None,
                  then_add=()) -> Transition:
         """Ramp ``contact``'s force bounds to zero over [start, start + duration], then remove
-        it. ``from_force`` (N): the upper bound to start from; default the normal force the
-        contact carries at ``start`` (from the last result), else its f_max. ``then_add``: tasks
-        added to the controller when the contact is removed (the swing-foot task that holds the
-        link the contact held: with it the torque does not jump at the removal either)."""
+        it; ``start=None``: from the first update after this call. ``from_force`` (N): the upper
+        bound to start from; default the normal force the contact carries at ``start`` (from the
+        last result), else its f_max. ``then_add``: tasks added to the controller when the contact
+        is removed (the swing-foot task that holds the link the contact held: with it the torque
+        does not jump at the removal either)."""
         return self._add(contact, "out", start, duration, from_force, then_add)
 
-    def ramp_in(self, contact, start: float, duration: float, *, to_force: float | None = None,
+    def ramp_in(self, contact, start: float | None, duration: float, *, to_force: float | None = None,
                 then_remove=()) -> Transition:
         """Add ``contact`` at ``start`` (if it is not in the controller) with its upper bound at
-        ``min_force`` and ramp its activation to 1 (f_max held at ``to_force`` meanwhile).
+        ``min_force`` and ramp its activation to 1 (f_max held at ``to_force`` meanwhile);
+        ``start=None``: at the first update after this call (the event that makes the contact,
+        a touch-down or a grasp, is known now; the ramp's clock starts at that update's t).
         ``then_remove``: tasks (or names) removed from the controller when the contact is added
         (e.g. the swing-foot task)."""
         return self._add(contact, "in", start, duration, to_force, then_remove)
@@ -207,19 +224,22 @@ class ContactSchedule:
                             f"ramp-{tr.kind}: bound {tr.a_start * tr.f_max_ramp:.1f} N → {tr.a_end * tr.f_max_ramp:.1f} N"))
 
     def _begin_activation(self, tr: Transition, controller, t: float) -> None:
-        """Start a ramp of ``mode="activation"``: f_max untouched, the activation from 1 (out)
-        or from ``min_activation`` (in, the contact added and ``then_remove`` tasks removed)."""
+        """Start a ramp of ``mode="activation"``: f_max untouched, the activation from where it
+        is (1 for a ramp-out of a contact in full use; a ramp interrupting another resumes from
+        the activation it left) or, for a contact not in the controller, from ``min_activation``
+        (the contact added and ``then_remove`` tasks removed)."""
         c = tr.contact
         self._cancel_running(tr, t)
         present = self._in_controller(controller, c)
+        a_now = min(max(c.activation, 0.0), 1.0)
         if tr.kind == "out":
             if not present:
                 tr.state = "done"
                 self.events.append((t, c.name, "ramp-out skipped: not in the controller"))
                 return
-            tr.a_start, tr.a_end = 1.0, 0.0
+            tr.a_start, tr.a_end = a_now, 0.0
         else:
-            tr.a_start, tr.a_end = 0.0, 1.0
+            tr.a_start, tr.a_end = (a_now if present else 0.0), 1.0
             if not present:
                 c.activation = max(self.min_activation, tr.a_start)
                 controller.add_contact(c)
@@ -276,10 +296,13 @@ class ContactSchedule:
         """Apply the transitions at time ``t`` (call before ``controller.compute``): start the
         due ones, set the activations, remove the contacts whose ramp-out ended. ``result``:
         the last ControlResult (default ``controller.last_result``), for the load a ramp-out
-        starts from. Returns the events of this call as (t, contact name, text)."""
+        starts from. Returns the events of this call as (t, contact name, text). A running ramp
+        sets a(t) = a_start + (a_end − a_start) p((t − start) / duration) (:data:`PROFILES`)."""
         n0 = len(self.events)
         for tr in list(self.transitions):
-            if tr.state == "pending" and t >= tr.start:
+            if tr.state == "pending" and (tr.start is None or t >= tr.start):
+                if tr.start is None:  # event-started: its clock starts now
+                    tr.start = float(t)
                 self._begin(tr, controller, t, result)
             if tr.state != "running":
                 continue
