@@ -3,6 +3,7 @@ that moves one limb at a time through the plan's key postures. See docs/ladder.m
 
 from __future__ import annotations
 
+import difflib
 import math
 
 import numpy as np
@@ -11,6 +12,7 @@ import pinocchio as pin
 import wbc
 from contacts import LineContact, PlaneContact, PointContact, foot_contact
 from tasks import ComTask, ContactForceTask, FrameOrientationTask, FramePoseTask, KeepBehindTask, PostureTask
+from wbc.transitions import ContactSchedule
 
 from ...gait import min_jerk
 from ...scene import Ladder as LadderGeometry
@@ -20,20 +22,36 @@ from .collision import ladder_collisions
 from .design import RobotDimensions, check_key_postures, check_reachable
 from .forces import static_distribution
 from .metrics import climb_metrics
-from .params import ENERGY_WEIGHT, GRASPS, LADDER_GAINS, SIDES, design_params, named, posture_reference
+from .params import (
+    ENERGY_WEIGHT,
+    GRASPS,
+    LADDER_GAINS,
+    LADDER_KEYS,
+    LADDER_OPTIONAL_KEYS,
+    SIDES,
+    design_params,
+    named,
+    posture_reference,
+)
 from .plan import ClimbPlan, Phase, SwingPath
 from .record import ClimbRecording
 
+#: The design values ``Ladder(**overrides)`` may replace: the keys of a ``[ladder]`` table (the
+#: ``inclined`` blend is applied before the overrides, so it is not one of them).
+OVERRIDE_KEYS = tuple(k for k in (*LADDER_KEYS, *LADDER_OPTIONAL_KEYS) if k != "inclined")
 
-class _RecordingQP(wbc.QPController):
-    """The QP controller, keeping its last result (the hands' predicted forces are logged by
-    the behaviour, not by the run log's tracked contacts)."""
 
-    last_result = None
-
-    def compute(self, q, v):
-        self.last_result = super().compute(q, v)
-        return self.last_result
+def _check_overrides(overrides: dict) -> None:
+    """Refuse an unknown design override, naming it and the known ones (a typo would
+    otherwise be ignored and the design value left as it was)."""
+    unknown = [k for k in overrides if k not in OVERRIDE_KEYS]
+    if unknown:
+        hints = []
+        for k in unknown:
+            near = difflib.get_close_matches(k, OVERRIDE_KEYS, n=1)
+            hints.append(f"{k!r}" + (f" (did you mean {near[0]!r}?)" if near else ""))
+        raise wbc.WbcError(f"Ladder: unknown design override {', '.join(hints)}; "
+                           f"the known ones: {', '.join(sorted(OVERRIDE_KEYS))}")
 
 
 class Ladder(ClimbRecording, Behaviour):
@@ -89,6 +107,7 @@ class Ladder(ClimbRecording, Behaviour):
             raise wbc.WbcError(f"grasp must be one of {GRASPS}, got {grasp!r}")
         if rungs < 1:
             raise wbc.WbcError(f"rungs must be >= 1, got {rungs}")
+        _check_overrides(overrides)
         given = {"spacing": spacing, "rung_radius": rung_radius, "x_base": ladder_distance, "width": ladder_width,
                  "hands_above": hands_above}
         p = design_params(robot, incline_deg, pace=pace, grasp=grasp, given=given, overrides=overrides)
@@ -233,18 +252,23 @@ class Ladder(ClimbRecording, Behaviour):
         # ε of the QP's ‖τ − τ_b‖² regularisation: hanging from one hand needs large internal
         # forces (hands against feet) that the default ε = 1e-6 (relative to the Hessian's
         # trace, dominated by the light gripper links) trades for metres/s² of task error.
-        self.controller = _RecordingQP(robot, contacts, [self.com_task, self.pelvis_task, self.posture,
-                                                         *self.force_tasks.values()],
-                                       solver=solver,
-                                       # η: the value the climb was designed and validated at
-                                       energy_weight=ENERGY_WEIGHT,
-                                       regularization=regularization,
-                                       solver_options={"eps_abs": 1e-7} if solver == "proxsuite" else None,
-                                       # off by default: every active step solved by the back-end; the
-                                       # climb amplifies the ~1e-6 (relative) differences between the
-                                       # last active set's exact optimum and DAQP's (docs/ladder.md)
-                                       warm_active_set=warm_active_set,
-                                       limits=[self.collisions] if self.collisions is not None else [])
+        self.controller = wbc.QPController(robot, contacts, [self.com_task, self.pelvis_task, self.posture,
+                                                             *self.force_tasks.values()],
+                                           solver=solver,
+                                           # η: the value the climb was designed and validated at
+                                           energy_weight=ENERGY_WEIGHT,
+                                           regularization=regularization,
+                                           solver_options={"eps_abs": 1e-7} if solver == "proxsuite" else None,
+                                           # off by default: every active step solved by the back-end; the
+                                           # climb amplifies the ~1e-6 (relative) differences between the
+                                           # last active set's exact optimum and DAQP's (docs/ladder.md)
+                                           warm_active_set=warm_active_set,
+                                           limits=[self.collisions] if self.collisions is not None else [])
+        # §IV: a limb's contact ramps out over the last ``ramp`` of the move phase before its
+        # swing (removed at the phase's end) and in from the touch-down or grasp (the ramp's end
+        # ends the limb's phase); the activation alone, against each contact's own f_max, from
+        # exactly 0 at the contact's first step (its bounds pinned at f = 0 for that step)
+        self.schedule = ContactSchedule("min_jerk", mode="activation", min_activation=0.0)
 
     def _reset_state(self, p) -> None:
         """Where the limbs are, the phase, the swing and what the run records."""
@@ -254,7 +278,7 @@ class Ladder(ClimbRecording, Behaviour):
         self.phase_index = 0
         self.sub = "main"  # "main" | "ramp_in"
         self.phase_t0 = 0.0
-        self.ramp_t0 = 0.0
+        self._ramp = None  # the schedule's transition of the phase's contact, while it runs
         self.path: SwingPath | None = None
         self.swing_ref = {}
         self.events: list[dict] = []
@@ -382,12 +406,12 @@ class Ladder(ClimbRecording, Behaviour):
         self.phase_t0 = t
         self.sub = "main"
         ctrl, robot = self.controller, self.robot
-        if ph.kind == "foot":
+        if ph.kind == "move" and ph.ramp_out is not None:
+            # the limb's contact ends its ramp-out, and the schedule removes it, at the phase's end
+            self._ramp = self.schedule.ramp_out(self._ramp_contact(ph.ramp_out), t + ph.duration - self.params["ramp"],
+                                                self.params["ramp"])
+        elif ph.kind == "foot":  # the foot's contact was removed at the end of its ramp-out
             side = ph.limb
-            contact = self._foot_contact(side, ph.from_rung)
-            if contact in ctrl.contacts:
-                ctrl.remove_contact(contact)
-            contact.activation = 0.0
             if self.foot_orient[side] in ctrl.tasks:
                 ctrl.remove_task(self.foot_orient[side])
             M = robot.frame_placement(self.foot_frames[side])
@@ -404,12 +428,8 @@ class Ladder(ClimbRecording, Behaviour):
             task = self.swing_tasks[("foot", side)]
             ctrl.add_task(task)
             self.events.append({"t": t, "event": "lift", "limb": f"{side}_foot", "rung": ph.from_rung})
-        elif ph.kind == "hand":
+        elif ph.kind == "hand":  # the hand's contact was removed at the end of its ramp-out
             side = ph.limb
-            contact = self.hand_contacts[side]
-            if contact in ctrl.contacts:
-                ctrl.remove_contact(contact)
-            contact.activation = 0.0
             self._release(plant, side)
             M = robot.frame_placement(self.hand_frames[side])
             p0 = M.translation.copy()
@@ -478,12 +498,13 @@ class Ladder(ClimbRecording, Behaviour):
                                  or progress >= 1.3 and dist < 2 * self.grasp_tolerance)
 
     def _touch(self, ph: Phase, t, plant) -> None:
+        """The limb has landed: its swing task goes, its contact ramps in from this step (the
+        schedule adds it), a hand closes on the rung first."""
         ctrl, side = self.controller, ph.limb
         ctrl.remove_task(self.swing_tasks[(ph.kind, side)])
         if ph.kind == "foot":
             contact = self._foot_contact(side, ph.to_rung)
-            contact.activation = 0.0
-            ctrl.add_contact(contact)
+            self._ramp = self.schedule.ramp_in(contact, None, self.params["ramp"])
             ori = self.foot_orient[side]
             ori.set_target(self.robot.frame_placement(self.foot_frames[side]).rotation.copy())
             if ph.to_rung > 0 and ori not in ctrl.tasks:
@@ -493,10 +514,8 @@ class Ladder(ClimbRecording, Behaviour):
             err = float(np.linalg.norm(M.translation - self.plan.foot_target(side, ph.to_rung).translation))
             self.events.append({"t": t, "event": "touchdown", "limb": f"{side}_foot", "rung": ph.to_rung, "error_m": err})
         else:
-            contact = self.hand_contacts[side]
-            contact.activation = 0.0
             self._make_grasp(plant, side, ph.to_rung)
-            ctrl.add_contact(contact)
+            self._ramp = self.schedule.ramp_in(self.hand_contacts[side], None, self.params["ramp"])
             self.hand_rung[side] = ph.to_rung
             M = self.robot.frame_placement(self.hand_frames[side])
             err = float(np.linalg.norm(M.translation - self.plan.hand_target(side, ph.to_rung)))
@@ -513,34 +532,42 @@ class Ladder(ClimbRecording, Behaviour):
             self._start_phase(t, plant)
         ph = self.plan.phases[self.phase_index]
         tl = t - self.phase_t0
-        ramp = self.params["ramp"]
+        self._run_schedule(t)
         if ph.kind == "move":
             self._interp(ph, tl)
             s_ph = min_jerk(min(tl / ph.duration, 1.0))[0]
             if ph.ramp_out is not None:
-                limb, side = ph.ramp_out.split(":")
-                c = self._foot_contact(side, self.foot_rung[side]) if limb == "foot" else self.hand_contacts[side]
-                c.activation = min_jerk(min(1.0, (ph.duration - tl) / ramp))[0] if tl > ph.duration - ramp else 1.0
-                self._set_force_targets(ph, s_ph, (ph.ramp_out, c.activation))
+                # the internal-force targets follow the ramp: the distribution without the limb
+                # mixed in as its activation falls (a task-side blend, not the contact's bounds)
+                self._set_force_targets(ph, s_ph, (ph.ramp_out, self._ramp.contact.activation))
+                if self._ramp.state == "done":
+                    self._next_phase(t, plant)
             else:
                 self._set_force_targets(ph, s_ph)
-            if tl >= ph.duration:
-                self._next_phase(t, plant)
-        else:
-            if self.sub == "main":
-                self._interp(ph, min(tl, ph.duration))
-                self._set_force_targets(ph, min_jerk(min(tl / ph.duration, 1.0))[0])
-                self._track_swing(ph, tl)
-                if self._arrived(ph, tl, plant):
-                    self._touch(ph, t, plant)
-                    self.sub = "ramp_in"
-                    self.ramp_t0 = t
-            else:
-                c = self._foot_contact(ph.limb, ph.to_rung) if ph.kind == "foot" else self.hand_contacts[ph.limb]
-                c.activation = min_jerk((t - self.ramp_t0) / ramp)[0]
-                self._set_force_targets(ph, 1.0, (f"{ph.kind}:{ph.limb}", c.activation))
-                if c.activation >= 1.0:
+                if tl >= ph.duration:
                     self._next_phase(t, plant)
+        elif self.sub == "main":
+            self._interp(ph, min(tl, ph.duration))
+            self._set_force_targets(ph, min_jerk(min(tl / ph.duration, 1.0))[0])
+            self._track_swing(ph, tl)
+            if self._arrived(ph, tl, plant):
+                self._touch(ph, t, plant)
+                self._run_schedule(t)  # the contact in the QP from this step
+                self.sub = "ramp_in"
+        else:
+            self._set_force_targets(ph, 1.0, (f"{ph.kind}:{ph.limb}", self._ramp.contact.activation))
+            if self._ramp.state == "done":
+                self._next_phase(t, plant)
+
+    def _run_schedule(self, t) -> None:
+        """The contact transitions at ``t``, ending on the control step nearest their end."""
+        self.schedule.time_tolerance = 0.5 * self.controller_dt
+        self.schedule.update(self.controller, t)
+
+    def _ramp_contact(self, limb: str):
+        """The contact of ``limb`` ("foot:left", "hand:right", ...) where it is now."""
+        kind, side = limb.split(":")
+        return self._foot_contact(side, self.foot_rung[side]) if kind == "foot" else self.hand_contacts[side]
 
     def _knees(self) -> None:
         """Add a knee's keep-behind task while its foot stands on a rung and the knee comes within

@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from contacts import stack_inequalities
+from wbc.qp_problem import QPProblem
 from wbc.solvers import make_backend
 
 
@@ -37,7 +38,8 @@ def static_distribution(robot, q, contacts) -> dict:
     # last digits from one process to the next (its SIMD reductions depend on where the heap
     # puts its arrays), and the closed loop amplifies a 1e-13 N difference in these force
     # targets into a different climb
-    sol = make_backend("daqp").solve(H * scale, gv * scale, Jc.T[:6], -robot.g[:6], Cb, ub, None, None)
+    problem = QPProblem(H=H * scale, g=gv * scale, A=Jc.T[:6], b=-robot.g[:6], C=Cb, u=ub)
+    sol = make_backend("daqp").solve(problem)
     out = {}
     if sol.ok:
         i = 0
