@@ -1,5 +1,6 @@
 """The :class:`Jump` behaviour (§V-C): its contacts, tasks and QP, and the per-step state machine
-(before take-off on the clock; flight, touch-down and landing on the plant's measurements).
+(before take-off on the clock; flight, touch-down and landing on the plant's measurements, in
+:mod:`.flight` and :mod:`.landing`).
 
 The design of each phase: docs/behaviours.md, "Jumping: the design". Units: m, s, N; gains
 kp [1/s²], kd [1/s].
@@ -10,13 +11,12 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import pinocchio as pin
 
 import wbc
 from contacts import foot_contact
 from tasks import AngularMomentumTask, ComTask, FootMomentTask, FrameOrientationTask, FramePoseTask, PostureTask
 
-from ..base import AIRBORNE_N, Behaviour
+from ..base import Behaviour
 from ..common import (
     ENERGY_WEIGHT,
     GRAVITY,
@@ -27,30 +27,16 @@ from ..common import (
     measured_normal,
     pelvis_frame,
     robot_params,
-    set_pd_gains,
-    smoothstep,
     torso_frame,
 )
+from .flight import JumpFlight
+from .landing import JumpLanding
 from .metrics import jump_metrics
+from .params import JUMP_GAINS
 from .plan import JUMP_KEYS, PHASES, eval_quintic, quintic
 
-#: Gains and weights of the jumping controller (QP soft tasks).
-JUMP_GAINS = {
-    "com": {"kp": 100.0, "weight": 100.0},
-    "feet": {"kp": 2000.0, "weight": 30.0},
-    "pelvis": {"kp": 100.0, "weight": 3.0},
-    "torso": {"kp": 50.0, "weight": 1.0},
-    "posture": {"kp": 10.0, "weight": 1e-3},
-    "arms": {"kp": 10.0, "weight": 0.1},
-    "foot_moments": {"weight": 1e-4},
-    "angular_momentum": {"kd": 20.0, "weight": 1000.0},
-}
 
-#: The leg/torso posture's weight is scaled by this in flight.
-FLIGHT_POSTURE_SCALE = 1e-2
-
-
-class Jump(Behaviour):
+class Jump(JumpFlight, JumpLanding, Behaviour):
     """Jump in place (§V-C): squat, leap, flight with the feet driven to the landing pose, and a
     compliant landing with contacts ramped in (§IV)."""
 
@@ -105,6 +91,8 @@ class Jump(Behaviour):
         self.recover_s, self.stand_s, self.landing_gain_ratio = recover_s, stand_s, landing_gain_ratio
         self.landing_speed = landing_speed
         self.flight_orientation_scale = float(flight_orientation_scale)
+        if not (math.isfinite(liftoff_s) and liftoff_s >= 0):
+            raise wbc.WbcError(f"liftoff_s must be finite and >= 0 (0: no lift-off blend), got {liftoff_s}")
         self.liftoff_s = float(liftoff_s)
         self.energy_weight = float(energy_weight)
         self.flight_energy_scale = float(flight_energy_scale)
@@ -199,17 +187,6 @@ class Jump(Behaviour):
         self._meas_n = {"left": 0.0, "right": 0.0}
 
     # ------------------------------------------------------------------ helpers
-    def _set_landing_gains(self, s: float) -> None:
-        """Gains of the CoM and trunk-orientation tasks from the landing's (s = 0: CoM kp =
-        ``land_kp``, the orientations scaled by the same ratio) to the standing ones (s = 1);
-        kd = 2√kp (critical damping) throughout."""
-        kp0 = JUMP_GAINS["com"]["kp"]
-        r0 = min(1.0, self.land_kp / kp0)
-        ratio = r0 + s * (1.0 - r0)
-        for task, key in ((self.com, "com"), *((t, t.name) for t in self.orientation_tasks)):
-            kp = JUMP_GAINS[key]["kp"] * ratio
-            set_pd_gains(task, kp)
-
     def planned_com_height(self, t: float) -> tuple[float, float, float]:
         """(z, ż, z̈) of the designed CoM height up to take-off (standing, squat, push)."""
         zs = self.z_stand
@@ -265,161 +242,6 @@ class Jump(Behaviour):
                 continue
             self._transition[s] = None
             self.foot_state[s] = "air" if tr.kind == "out" else "stance"
-
-    def _take_off(self, t) -> None:
-        """Both soles are off (the schedule removed their contacts and added the feet's pose
-        tasks): the CoM task goes, the trunk's weights and η change for the flight."""
-        robot, ctrl = self.robot, self.controller
-        for s in SIDES:
-            self._airborne_seen[s] = False
-        ctrl.remove_task(self.com)
-        # the trunk's world orientation is controllable in flight only through counter-motions
-        # of the limbs (the angular momentum is conserved): with a large take-off momentum,
-        # holding it spins the arms and head as reaction wheels up to their torque limits;
-        # with none, dropping it lets the legs' folding pitch the trunk. Scaled, or removed (0).
-        for task in self.orientation_tasks:
-            if self.flight_orientation_scale > 0:
-                task.weight = JUMP_GAINS[task.name]["weight"] * self.flight_orientation_scale
-            else:
-                ctrl.remove_task(task)
-        if self.momentum in ctrl.tasks:
-            ctrl.remove_task(self.momentum)
-            self._momentum_removed = True
-        # the legs fold and unfold fast in flight: the posture's damping would fight the feet
-        self.posture.weight = JUMP_GAINS["posture"]["weight"] * FLIGHT_POSTURE_SCALE
-        ctrl.energy_weight = self.energy_weight * self.flight_energy_scale
-        self.phase = "flight"
-        self.takeoff_time = t
-        vcom = robot.Jcom @ robot.v
-        self.takeoff_state = {"t": t, "com": robot.com.copy(), "vcom": vcom.copy()}
-
-    def _ballistic(self, t) -> tuple[np.ndarray, np.ndarray]:
-        s = self.takeoff_state
-        dt = t - s["t"]
-        g = np.array([0.0, 0.0, -GRAVITY])
-        return s["com"] + s["vcom"] * dt + 0.5 * g * dt * dt, s["vcom"] + g * dt
-
-    def _flight(self, t) -> None:
-        """Feet to the expected landing pose (:meth:`_sole_height`), their gains lowered over the
-        approach (§IV), and the touch-downs the plant reports."""
-        robot = self.robot
-        com = robot.com
-        vcom = robot.Jcom @ robot.v
-        self._com_ref = self._ballistic(t)[0]
-        since = t - self.takeoff_time
-        late = since > 2.0 * self.flight_pred + 0.1
-        for side in SIDES:
-            if self.foot_state[side] != "air":
-                continue
-            task = self.feet[side]
-            M0 = self._feet0[side]
-            z, vz, az, tau, T_a = self._sole_height(side, com, vcom, since, late)
-            pos = M0.translation.copy()
-            pos[2] = z
-            # compliant approach (§IV): the feet's gains drop over the approach
-            ratio = 1.0 - (1.0 - self.landing_gain_ratio) * smoothstep(1.0 - tau / (2.0 * T_a))
-            set_pd_gains(task, JUMP_GAINS["feet"]["kp"] * ratio)
-            task.set_target(pin.SE3(M0.rotation, pos), np.array([0.0, 0.0, vz, 0.0, 0.0, 0.0]),
-                            np.array([0.0, 0.0, az, 0.0, 0.0, 0.0]))
-            self._foot_ref_z[side] = pos[2]
-            n = self._meas_n[side]
-            if n < AIRBORNE_N:
-                self._airborne_seen[side] = True
-            if n > self.touchdown_n and (self._airborne_seen[side] or late):
-                self._touch_down(t, side, late=not self._airborne_seen[side])
-            elif since > 2.0 * self.flight_pred + 0.5:
-                # the clock ran out long ago: the sole must be on the ground; let it press
-                self._touch_down(t, side, late=True)
-
-    def _sole_height(self, side, com, vcom, since, late):
-        """(z, ż, z̈) of a sole in flight, with the ballistic time to touch-down τ and the
-        approach time T_a: flat above its take-off footprint, at h(t) below the measured
-        (ballistic) CoM, with h = h_stand + land_extension until the last T_a before the
-        predicted touch-down, then retracting to h_stand by h = h_stand + e (1 − s²) so that the
-        sole meets the ground at ``landing_speed`` instead of the CoM's speed
-        (T_a = 2e / (|ż_td| − landing_speed)); past the predicted touch-down it descends slowly."""
-        z_ground = self._feet0[side].translation[2]
-        h_stand, e = self.h_stand[side], self.land_extension
-        # ballistic time to the touch-down (CoM at z_ground + h_stand) and speed there
-        dz = com[2] - (z_ground + h_stand)
-        tau = (vcom[2] + math.sqrt(max(vcom[2] ** 2 + 2 * GRAVITY * dz, 0.0))) / GRAVITY if dz > 0 else 0.0
-        v_td = abs(vcom[2] - GRAVITY * tau)
-        T_a = min(max(2 * e / max(v_td - self.landing_speed, 0.1), 0.02), 0.1)
-        sa = min(max(1.0 - tau / T_a, 0.0), 1.0) if e > 0 else 1.0
-        h = h_stand + e * (1.0 - sa * sa)
-        hd = -2.0 * e * sa / T_a if e > 0 and sa > 0 else 0.0
-        hdd = -2.0 * e / T_a**2 if e > 0 and sa > 0 else 0.0
-        if not (tau > 0 and not late):  # past the predicted touch-down: descend until the plant reports it
-            self._descend[side] -= self.landing_speed * self.controller_dt
-            return max(self._descend[side], z_ground - 0.03), -self.landing_speed, 0.0, tau, T_a
-        zr, vr, ar = com[2] - h, vcom[2] - hd, -GRAVITY - hdd
-        # lift-off: blend from the sole at rest on the ground into the body-relative reference
-        # over liftoff_s, instead of asking the resting sole for the CoM's speed at once (a
-        # torque burst that the trunk and arms would have to react)
-        x = min(since / self.liftoff_s, 1.0) if self.liftoff_s > 0 else 1.0
-        w, wd, wdd = 3 * x**2 - 2 * x**3, (6 * x - 6 * x**2) / self.liftoff_s, (6 - 12 * x) / self.liftoff_s**2
-        if x >= 1.0:
-            wd = wdd = 0.0
-        dzr = zr - z_ground
-        z = z_ground + w * dzr
-        self._descend[side] = z
-        return z, wd * dzr + w * vr, wdd * dzr + 2 * wd * vr + w * ar, tau, T_a
-
-    def _touch_down(self, t, side, late=False) -> None:
-        robot, ctrl = self.robot, self.controller
-        # the schedule adds the contact now, at the floor activation, and removes the foot's task
-        self._transition[side] = self.schedule.ramp_in(self.contacts[side], t, self.ramp_in_s, then_remove=(self.feet[side],))
-        self.schedule.update(ctrl, t)
-        self.foot_state[side] = "ramp_in"
-        self._touchdown_t[side] = t
-        M = robot.frame_placement(robot.feet[side])
-        self.touchdowns.append({"t": t, "side": side, "late": late, "position": M.translation.tolist(),
-                                "offset_m": float(np.linalg.norm(M.translation[:2] - self._feet0[side].translation[:2])),
-                                "com_vz": float((robot.Jcom @ robot.v)[2])})
-        if self.first_touchdown is None:
-            self.first_touchdown = t
-            self.phase = "landing"
-            self._set_landing_gains(0.0)
-            # the landing reference: from the touch-down state (still in free fall: the
-            # contact forces are only being ramped in) to rest at the landing squat
-            vz = float((robot.Jcom @ robot.v)[2])
-            z = float(robot.com[2])
-            z_end = self.z_stand - self.land_depth
-            T = min(max(2.2 * (z - z_end) / max(abs(vz), 0.1), 0.12), 0.6)
-            self._land_plan = (t, T, quintic(T, z, vz, -GRAVITY, z_end, 0.0, 0.0))
-            self._com_land_ref(t)
-            ctrl.add_task(self.com)
-            for task in self.orientation_tasks:
-                task.weight = JUMP_GAINS[task.name]["weight"]
-                if task not in ctrl.tasks:
-                    ctrl.add_task(task)
-            if self._momentum_removed:
-                ctrl.add_task(self.momentum)
-            self.posture.weight = JUMP_GAINS["posture"]["weight"]
-            ctrl.energy_weight = self.energy_weight
-
-    def _com_land_ref(self, t) -> None:
-        """CoM reference after the touch-down: the landing quintic, a pause at the landing
-        squat, then the recovery quintic back to the standing height (continuous in
-        position, velocity and acceleration, so the gain changes alone shape the compliance)."""
-        t0, T, c = self._land_plan
-        t_rec = t0 + T + self.land_hold_s
-        if t < t_rec:
-            z, vz, az = eval_quintic(c, T, t - t0)
-        else:
-            if self._recover is None:
-                self.phase = "recover"
-                self._recover = (t_rec, quintic(self.recover_s, self.z_stand - self.land_depth, 0.0, 0.0, self.z_stand, 0.0, 0.0))
-            z, vz, az = eval_quintic(self._recover[1], self.recover_s, t - t_rec)
-        ref = self._com0.copy()
-        ref[2] = z
-        self._com_ref = ref
-        self.com.set_target(ref, np.array([0.0, 0.0, vz]), np.array([0.0, 0.0, az]))
-
-    def _after_landing(self, t) -> None:
-        since = t - self.first_touchdown
-        self._set_landing_gains(smoothstep((since - self.soft_s) / self.gain_ramp_s))
-        self._com_land_ref(t)
 
     # ------------------------------------------------------------------ outputs
     def extra_log(self, t) -> dict:
