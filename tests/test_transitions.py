@@ -275,7 +275,7 @@ def test_an_event_started_ramp_in_starts_at_the_next_update(robot, mode):
     sched = ContactSchedule("min_jerk", mode=mode, time_tolerance=0.5 * DT)
     sched.update(ctrl, 0.5)
     tr = sched.ramp_in(right, None, 0.1, to_force=500.0)
-    assert tr.start is None and right not in ctrl.contacts and sched.running(right) is tr
+    assert tr.start is None and tr.end is None and right not in ctrl.contacts and sched.running(right) is tr
     t0 = 0.501  # the next control step
     events = sched.update(ctrl, t0)
     assert tr.start == t0 and right in ctrl.contacts and any(e[2] == "added" for e in events)

@@ -59,8 +59,9 @@ class Transition:
     closing: bool = False  # ramp-out: the bound is at min_force, the contact goes at the next update
 
     @property
-    def end(self) -> float:
-        return self.start + self.duration
+    def end(self) -> float | None:
+        """start + duration; None while an event-started ramp waits for its first update."""
+        return None if self.start is None else self.start + self.duration
 
     def activation(self, t: float, profile) -> float:
         """a(t) = a_start + (a_end − a_start) p(x), x = (t − start) / duration clamped to [0, 1]."""
