@@ -38,10 +38,10 @@ def ladder():
 
 def test_the_ladders_ramps_run_on_the_schedule(ladder):
     """First move phase: the right sole ramps out over the phase's last ``ramp`` by the
-    minimum-jerk profile (a = 1 − p((t − t_start) / ramp)), scheduled from the phase's start,
-    and is removed at the phase's end, when the foot's swing begins. The foot's touch-down
-    asks for an event-started ramp-in: the rung contact enters the QP at that step at
-    activation 0 and reaches 1 after ``ramp``, which ends the foot's phase."""
+    minimum-jerk profile (a = p((D − t) / ramp) on the phase's clock, D its duration: the
+    ramp given by its end), and is removed at the phase's end, when the foot's swing begins.
+    The foot's touch-down asks for an event-started ramp-in: the rung contact enters the QP at
+    that step at activation 0 and reaches 1 after ``ramp``, which ends the foot's phase."""
     beh = ladder
     q, v = beh.initial_state()
     plant = _TouchingPlant()
@@ -49,18 +49,18 @@ def test_the_ladders_ramps_run_on_the_schedule(ladder):
     move, foot = beh.plan.phases[0], beh.plan.phases[1]
     assert move.kind == "move" and move.ramp_out == "foot:right" and foot.kind == "foot"
     sole = beh.ground_contacts["right"]
-    t_start = move.duration - ramp
     k = 0
+    beh.update(0.0, q, v, plant)
+    out = beh.schedule.running(sole)
+    assert out is not None and out.kind == "out" and out.end == move.duration
     while beh.phase_index == 0:
-        t = k * DT
+        t = k * DT  # the first phase's clock is the run's
         beh.update(t, q, v, plant)
         if beh.phase_index == 0:
             assert sole in beh.controller.contacts
-            assert sole.activation == pytest.approx(1.0 - min_jerk((t - t_start) / ramp), abs=1e-9)
+            assert sole.activation == pytest.approx(min_jerk((move.duration - t) / ramp), abs=1e-9)
         k += 1
-    out = beh.schedule.transitions[0]
-    assert out.contact is sole and out.kind == "out" and out.state == "done"
-    assert out.start == pytest.approx(t_start) and out.removed_at == pytest.approx(move.duration, abs=0.5 * DT)
+    assert out.state == "done" and move.duration <= out.removed_at < move.duration + DT
     assert sole not in beh.controller.contacts and beh.swing_tasks[("foot", "right")] in beh.controller.tasks
     # the swing: the stand-in plant reports the touch-down once 70 % of the swing has passed
     rung = beh.rung_contacts["right"]
@@ -70,7 +70,7 @@ def test_the_ladders_ramps_run_on_the_schedule(ladder):
         k += 1
     t_touch = (k - 1) * DT
     ramp_in = beh.schedule.running(rung)
-    assert ramp_in is not None and ramp_in.kind == "in" and ramp_in.start == t_touch
+    assert ramp_in is not None and ramp_in.kind == "in" and ramp_in.start == t_touch - beh.phase_t0
     assert rung in beh.controller.contacts and rung.activation == 0.0
     assert beh.swing_tasks[("foot", "right")] not in beh.controller.tasks
     while beh.phase_index == 1:

@@ -342,3 +342,24 @@ def test_event_start_refuses_bad_durations(robot):
     sched = ContactSchedule("min_jerk")
     with pytest.raises(wbc.WbcError, match="right_sole.*duration"):
         sched.ramp_in(foot_contact(robot, "right", name="right_sole"), None, 0.0)
+
+
+def test_a_ramp_given_by_its_end_runs_on_the_time_left_and_ends_there(robot):
+    """ramp_out(end=t_e): a = p((t_e − t) / T) (activation mode, from 1), 1 before t_e − T, and
+    the contact removed at the first update at or after t_e, not earlier: the end is honoured
+    as given, whatever time_tolerance (here half a period, which would end a ramp given by its
+    start one step early at t = t_e − DT / 2)."""
+    left, right = foot_contact(robot, "left"), foot_contact(robot, "right")
+    ctrl = wbc.QPController(robot, [left, right], [])
+    sched = ContactSchedule("min_jerk", mode="activation", time_tolerance=0.5 * DT)
+    t_e, T = 1.2, 0.4
+    tr = sched.ramp_out(right, None, T, end=t_e)
+    assert tr.end == t_e and tr.start == pytest.approx(t_e - T)
+    for t in (0.5, 0.81, 1.0, 1.1995):
+        sched.update(ctrl, t)
+        assert right in ctrl.contacts
+        assert right.activation == pytest.approx(1.0 if t < t_e - T else min_jerk((t_e - t) / T), abs=1e-12)
+    sched.update(ctrl, t_e)
+    assert right not in ctrl.contacts and tr.removed_at == t_e and right.activation == 0.0
+    with pytest.raises(wbc.WbcError, match="start or its end"):
+        sched.ramp_in(right, 1.0, T, end=2.0)

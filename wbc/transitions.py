@@ -5,8 +5,9 @@ torsion bounds); :class:`ContactSchedule` ramps it out from the load the contact
 to a given load, several contacts at once (docs/controllers.md, "Contact transitions"). With
 ``mode="activation"`` it ramps the activation alone (1 → 0 out, 0 → 1 in, never below
 ``min_activation``) against the contact's own f_max, the removal at the ramp's end. A ramp
-starts at a given time, or (``start=None``) at the first update after it is asked for: a ramp-in
-on a touch-down the plant has just reported.
+starts at a given time, or (``start=None``) at the first update after it is asked for (a ramp-in
+on a touch-down the plant has just reported), or is given by its end (``end=``: a ramp-out that
+must be over at a phase's end or at a take-off).
 
 Use::
 
@@ -42,7 +43,8 @@ class Transition:
     """One ramp of a contact's activation from ``a_start`` to ``a_end`` over [start, start +
     duration] with f_max held at ``f_max_ramp``; ``kind`` is ``"out"`` (then removal) or
     ``"in"`` (after adding the contact). ``start`` None: at the first update after the ramp
-    was asked for (set then)."""
+    was asked for (set then). ``end_at``: the end the ramp was given by (then ``start`` is
+    end_at − duration, and the profile runs on the time left, see :meth:`activation`)."""
 
     contact: object
     kind: str
@@ -57,16 +59,33 @@ class Transition:
     removed_at: float | None = None
     tasks: tuple = ()  # ramp-out: added when the contact goes; ramp-in: removed when it comes
     closing: bool = False  # ramp-out: the bound is at min_force, the contact goes at the next update
+    end_at: float | None = None
 
     @property
     def end(self) -> float | None:
-        """start + duration; None while an event-started ramp waits for its first update."""
+        """start + duration (``end_at`` if given); None while an event-started ramp waits for
+        its first update."""
+        if self.end_at is not None:
+            return self.end_at
         return None if self.start is None else self.start + self.duration
 
     def activation(self, t: float, profile) -> float:
-        """a(t) = a_start + (a_end − a_start) p(x), x = (t − start) / duration clamped to [0, 1]."""
+        """a(t) = a_start + (a_end − a_start) p(x), x = (t − start) / duration clamped to [0, 1];
+        a ramp given by its end: a(t) = a_end + (a_start − a_end) p(r), r = (end − t) / duration
+        clamped (the same ramp for the symmetric profiles, p(1 − x) = 1 − p(x), computed from
+        the time left: exactly a_end at the end)."""
+        if self.end_at is not None:
+            r = min(max((self.end_at - t) / self.duration, 0.0), 1.0)
+            return self.a_end + (self.a_start - self.a_end) * profile(r)
         x = min(max((t - self.start) / self.duration, 0.0), 1.0)
         return self.a_start + (self.a_end - self.a_start) * profile(x)
+
+    def over(self, t: float, tolerance: float) -> bool:
+        """The ramp has reached its end at ``t``: t ≥ end − ``tolerance``, or, for a ramp given
+        by its end, t ≥ end (the instant the caller chose, honoured as given)."""
+        if self.end_at is not None:
+            return t >= self.end_at
+        return t >= self.end - tolerance
 
 
 class ContactSchedule:
@@ -110,40 +129,49 @@ class ContactSchedule:
         self.events: list[tuple[float, str, str]] = []  # (t, contact name, what happened)
 
     # ---------------------------------------------------------------- plan
-    def _add(self, contact, kind, start, duration, force, tasks=()) -> Transition:
+    def _add(self, contact, kind, start, duration, force, tasks=(), end=None) -> Transition:
         if not hasattr(contact, "activation") or not hasattr(contact, "f_max"):
             raise WbcError(f"a transition needs a Contact, got {contact!r}")
+        if end is not None:
+            if start is not None:
+                raise WbcError(f"transition of {contact.name!r}: give its start or its end, not both")
+            if not (math.isfinite(end) and math.isfinite(duration) and duration > 0):
+                raise WbcError(f"transition of {contact.name!r}: need a finite end and duration > 0, got {end}, {duration}")
+            start = float(end) - float(duration)
         if not ((start is None or math.isfinite(start)) and math.isfinite(duration) and duration > 0):
             raise WbcError(f"transition of {contact.name!r}: need a finite start (or None: at the next update) "
                            f"and duration > 0, got {start}, {duration}")
         if force is not None and not (math.isfinite(force) and force > 0):
             raise WbcError(f"transition of {contact.name!r}: the reference force must be finite and > 0, got {force}")
         tr = Transition(contact, kind, None if start is None else float(start), float(duration),
-                        None if force is None else float(force), tasks=tuple(tasks))
+                        None if force is None else float(force), tasks=tuple(tasks),
+                        end_at=None if end is None else float(end))
         self.transitions.append(tr)
         # by start time (stable: same-time ramps in the order asked); an event-started one is due now
         self.transitions.sort(key=lambda x: -math.inf if x.start is None else x.start)
         return tr
 
     def ramp_out(self, contact, start: float | None, duration: float, *, from_force: float | None = None,
-                 then_add=()) -> Transition:
+                 then_add=(), end: float | None = None) -> Transition:
         """Ramp ``contact``'s force bounds to zero over [start, start + duration], then remove
-        it; ``start=None``: from the first update after this call. ``from_force`` (N): the upper
+        it; ``start=None``: from the first update after this call, or, with ``end``, over
+        [end − duration, end], removed at the first update at or after ``end``. ``from_force`` (N): the upper
         bound to start from; default the normal force the contact carries at ``start`` (from the
         last result), else its f_max. ``then_add``: tasks added to the controller when the contact
         is removed (the swing-foot task that holds the link the contact held: with it the torque
         does not jump at the removal either)."""
-        return self._add(contact, "out", start, duration, from_force, then_add)
+        return self._add(contact, "out", start, duration, from_force, then_add, end)
 
     def ramp_in(self, contact, start: float | None, duration: float, *, to_force: float | None = None,
-                then_remove=()) -> Transition:
+                then_remove=(), end: float | None = None) -> Transition:
         """Add ``contact`` at ``start`` (if it is not in the controller) with its upper bound at
         ``min_force`` and ramp its activation to 1 (f_max held at ``to_force`` meanwhile);
         ``start=None``: at the first update after this call (the event that makes the contact,
         a touch-down or a grasp, is known now; the ramp's clock starts at that update's t).
         ``then_remove``: tasks (or names) removed from the controller when the contact is added
-        (e.g. the swing-foot task)."""
-        return self._add(contact, "in", start, duration, to_force, then_remove)
+        (e.g. the swing-foot task). ``end`` (with ``start=None``): the ramp given by its end,
+        as for :meth:`ramp_out`."""
+        return self._add(contact, "in", start, duration, to_force, then_remove, end)
 
     def clear(self) -> None:
         self.transitions.clear()
@@ -271,7 +299,7 @@ class ContactSchedule:
     def _step_activation(self, tr: Transition, controller, t: float) -> None:
         """One update of a running ramp of ``mode="activation"``."""
         c = tr.contact
-        if t < tr.end - self.time_tolerance:
+        if not tr.over(t, self.time_tolerance):
             c.activation = max(self.min_activation, tr.activation(t, self._profile))
             return
         tr.state = "done"

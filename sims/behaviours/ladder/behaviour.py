@@ -267,7 +267,9 @@ class Ladder(ClimbRecording, Behaviour):
         # §IV: a limb's contact ramps out over the last ``ramp`` of the move phase before its
         # swing (removed at the phase's end) and in from the touch-down or grasp (the ramp's end
         # ends the limb's phase); the activation alone, against each contact's own f_max, from
-        # exactly 0 at the contact's first step (its bounds pinned at f = 0 for that step)
+        # exactly 0 at the contact's first step (its bounds pinned at f = 0 for that step). Each
+        # ramp lies within one phase: the schedule runs on the phase's clock (time since the
+        # phase began), and a ramp-out, given by its end, ends exactly at the phase's duration.
         self.schedule = ContactSchedule("min_jerk", mode="activation", min_activation=0.0)
 
     def _reset_state(self, p) -> None:
@@ -406,10 +408,11 @@ class Ladder(ClimbRecording, Behaviour):
         self.phase_t0 = t
         self.sub = "main"
         ctrl, robot = self.controller, self.robot
+        self.schedule.clear()  # the last phase's ramp is over; this phase's clock starts at 0
         if ph.kind == "move" and ph.ramp_out is not None:
             # the limb's contact ends its ramp-out, and the schedule removes it, at the phase's end
-            self._ramp = self.schedule.ramp_out(self._ramp_contact(ph.ramp_out), t + ph.duration - self.params["ramp"],
-                                                self.params["ramp"])
+            self._ramp = self.schedule.ramp_out(self._ramp_contact(ph.ramp_out), None, self.params["ramp"],
+                                                end=ph.duration)
         elif ph.kind == "foot":  # the foot's contact was removed at the end of its ramp-out
             side = ph.limb
             if self.foot_orient[side] in ctrl.tasks:
@@ -532,7 +535,7 @@ class Ladder(ClimbRecording, Behaviour):
             self._start_phase(t, plant)
         ph = self.plan.phases[self.phase_index]
         tl = t - self.phase_t0
-        self._run_schedule(t)
+        self._run_schedule(tl)
         if ph.kind == "move":
             self._interp(ph, tl)
             s_ph = min_jerk(min(tl / ph.duration, 1.0))[0]
@@ -552,17 +555,18 @@ class Ladder(ClimbRecording, Behaviour):
             self._track_swing(ph, tl)
             if self._arrived(ph, tl, plant):
                 self._touch(ph, t, plant)
-                self._run_schedule(t)  # the contact in the QP from this step
+                self._run_schedule(tl)  # the contact in the QP from this step
                 self.sub = "ramp_in"
         else:
             self._set_force_targets(ph, 1.0, (f"{ph.kind}:{ph.limb}", self._ramp.contact.activation))
             if self._ramp.state == "done":
                 self._next_phase(t, plant)
 
-    def _run_schedule(self, t) -> None:
-        """The contact transitions at ``t``, ending on the control step nearest their end."""
+    def _run_schedule(self, tl) -> None:
+        """The contact transitions at the phase's time ``tl``: a ramp-in ends on the control step
+        nearest its end, a ramp-out (given by its end) at the first step at or after it."""
         self.schedule.time_tolerance = 0.5 * self.controller_dt
-        self.schedule.update(self.controller, t)
+        self.schedule.update(self.controller, tl)
 
     def _ramp_contact(self, limb: str):
         """The contact of ``limb`` ("foot:left", "hand:right", ...) where it is now."""
