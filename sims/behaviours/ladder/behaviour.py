@@ -526,6 +526,9 @@ class Ladder(ClimbRecording, Behaviour):
 
     # ------------------------------------------------------------------ per step
     def update(self, t, q, v, plant) -> None:
+        """One control step at ``t``: the knees' tasks, the contact ramps (the schedule), and the
+        phase's references; a move phase ends at its duration (or with its ramp-out), a limb's
+        phase when the ramp-in after its touch-down or grasp ends."""
         robot = self.robot
         robot.update(q, v)
         self._knees()
