@@ -197,6 +197,14 @@ class Stepping:
                 task.set_target(turn @ self.R0[task.name])
             self._trunk_yaw = yaw
 
+    def set_trunk_reference(self, key: str, R) -> None:
+        """The orientation target of trunk task ``key`` ("pelvis", "torso", "head") before the
+        walk's turn; the turn with the feet's yaw is applied on top at the next update."""
+        if key not in self.R0:
+            raise KeyError(f"no trunk orientation task {key!r}; known: {sorted(self.R0)}")
+        self.R0[key] = R
+        self._trunk_yaw = None  # the targets are re-set at the next update even at the same yaw
+
     def _plan_liftoff(self, side, t, ph) -> None:
         """In the double support before this foot's swing: ramp its contact out over the last
         ``ramp_out_s``; the schedule removes it at the lift-off and adds the swing task."""

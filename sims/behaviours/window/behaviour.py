@@ -359,7 +359,7 @@ class Window(GaitView, Behaviour):
         Rz = pin.exp3(np.array([0.0, 0.0, s * self.torso_yaw]))
         for key in ("torso", "head"):
             if key in self._R0_walk:
-                self.gait.R0[key] = Rz @ self._R0_walk[key]
+                self.gait.set_trunk_reference(key, Rz @ self._R0_walk[key])
         q = self._q0.copy()
         jq = self.robot.model.joints[self.robot.model.getJointId(self.torso_joint)].idx_q
         q[jq] = s * self.torso_yaw
