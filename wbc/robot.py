@@ -185,9 +185,9 @@ class Robot:
     def frame_id(self, name: str) -> int:
         """Frame index of ``name``, or :class:`UnknownFrameError` with near matches.
 
-        Remembered per name: Pinocchio's lookup compares the name with every frame's (≈ 7 µs
-        on Talos's 300 frames, and behaviours ask by name at every step); frames are only
-        ever appended to a model, so an index once found stays right."""
+        Remembered per name: Pinocchio's lookup compares the name with every frame's (a cost
+        that grows with the model's frame count, and behaviours ask by name at every step);
+        frames are only ever appended to a model, so an index once found stays right."""
         fid = self._frame_ids.get(name) if isinstance(name, str) else None
         if fid is not None:
             return fid
