@@ -60,9 +60,28 @@ def measured_normal(plant, robot, frame: str) -> float:
     return float(plant.contact_wrench(frame, robot.frame_placement(frame))[2])
 
 
-def merged_gains(gains: dict, overrides: dict | None) -> dict:
-    """``gains`` ({task: {kp, weight, ...}}) with a robot's overrides merged in, per task."""
+def merged_gains(gains: dict, overrides: dict | None, where: str = "gains") -> dict:
+    """``gains`` ({task: {kp, weight, ...}}) with a robot's overrides merged in, per task.
+
+    An override naming a task or a gain that ``gains`` does not have is refused, naming it and
+    the known ones: nothing would read it, so a misspelt name would leave the default on silently.
+    ``where`` names the overrides' table in the error (e.g. the description file and ``[walk.gains]``)."""
+    import difflib
+
+    def near(name, known) -> str:
+        close = difflib.get_close_matches(str(name), sorted(known), n=1)
+        return f" (did you mean {close[0]!r}?)" if close else ""
+
     overrides = overrides or {}
+    for task, values in overrides.items():
+        if task not in gains:
+            raise wbc.WbcError(f"{where}: unknown task {task!r}{near(task, gains)}; known tasks: {sorted(gains)}")
+        if not isinstance(values, dict):
+            raise wbc.WbcError(f"{where}.{task} must be a table of gains ({sorted(gains[task])}), got {values!r}")
+        for key in values:
+            if key not in gains[task]:
+                raise wbc.WbcError(f"{where}.{task}: unknown gain {key!r}{near(key, gains[task])}; "
+                                   f"{task} has {sorted(gains[task])}")
     return {k: {**v, **overrides.get(k, {})} for k, v in gains.items()}
 
 
