@@ -270,3 +270,21 @@ def test_walks_two_steps_while_wiping(wiping):
     t = log["t"]
     x = log[f"{beh.side}_hand/pos"][:, 0]
     assert x[-1] - x[np.searchsorted(t, beh.t_walk)] > 0.08
+
+
+def test_metrics_are_pure(wiping):
+    """The metrics computed again from the same run are the same: the walk's touch-downs are
+    put on the run's clock in copies (the walk's own records stay on its clock), where the
+    log's foot contact comes back on (the schedule adds the contact at the touch-down)."""
+    beh, m, log = wiping
+    own = [dict(td) for td in beh.gait.touchdowns]
+    again = [beh.metrics(log, fell=False, fell_at=None, wall_time=0.0) for _ in range(2)]
+    assert again[0]["touchdowns"] == again[1]["touchdowns"] == m["touchdowns"]
+    assert beh.gait.touchdowns == own  # unchanged by computing the metrics
+    assert len(m["touchdowns"]) == 2
+    t = log["t"]
+    for td, mine in zip(m["touchdowns"], own):
+        assert td["t"] == pytest.approx(mine["t"] + beh.t_walk)
+        active = log[f"{td['side']}_foot/active"].astype(bool)
+        back_on = np.flatnonzero(active[1:] & ~active[:-1]) + 1  # the log's steps where the contact is added
+        assert np.min(np.abs(t[back_on] - td["t"])) <= 1.5e-3, (td, t[back_on])

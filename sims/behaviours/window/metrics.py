@@ -21,10 +21,9 @@ def window_metrics(beh, log, m: dict) -> dict:
     m["max_friction_use"] = max(m["contacts"][n]["max_friction_use"] for n in feet)
     m["min_normal_force_n"] = min((m["contacts"][n]["min_normal_force_n"] for n in feet
                                    if m["contacts"][n]["min_normal_force_n"] is not None), default=None)
-    for td in m.get("touchdowns", []):  # the walk records them on its own clock
-        td["t"] += beh.t_walk
-        if td.get("scheduled") is not None:
-            td["scheduled"] += beh.t_walk
+    # the walk records its touch-downs on its own clock: copies on the run's (the walk's own
+    # records stay as they are, so the metrics can be computed again)
+    m["touchdowns"] = [_on_run_clock(td, beh.t_walk) for td in m.get("touchdowns", [])]
     m["events"] = beh.events
     m["ik"] = beh.ik_report
     m["window"] = {"plane_y_m": beh.window_y, "normal": beh.normal.tolist(), "friction": beh.window_friction,
@@ -43,6 +42,15 @@ def window_metrics(beh, log, m: dict) -> dict:
     m.update(_path_metrics(beh, log, hand))
     m.update(_touch_and_torque_metrics(beh, log, fm))
     return m
+
+
+def _on_run_clock(td: dict, t_walk: float) -> dict:
+    """A copy of a walk's touch-down record with its times on the run's clock."""
+    td = dict(td)
+    td["t"] += t_walk
+    if td.get("scheduled") is not None:
+        td["scheduled"] += t_walk
+    return td
 
 
 def _force_metrics(beh, log, hand, fm, fref, fpred) -> dict:
