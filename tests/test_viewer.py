@@ -42,6 +42,26 @@ def stand_run(tmp_path_factory):
     return out
 
 
+@pytest.fixture(scope="module")
+def file_robot_run(tmp_path_factory):
+    """A 0.05 s stand of a robot given as a description file: talos.toml copied elsewhere under
+    another name (which names no built-in robot); the file is gone before the replay."""
+    from wbc.robots import BUILTIN_DIR
+
+    base = tmp_path_factory.mktemp("viewer_file_robot")
+    text = (BUILTIN_DIR / "talos.toml").read_text()
+    assert 'name = "talos"' in text
+    path = base / "descriptions" / "my_robot.toml"
+    path.parent.mkdir()
+    path.write_text(text.replace('name = "talos"', 'name = "my_talos"', 1))
+    out = base / "run"
+    assert sims_main(["stand", "--robot", str(path), "--duration", "0.05", "--out", str(out), "--quiet",
+                      "--no-baseline"]) == 0
+    kept = path.read_text()
+    path.unlink()
+    return out, path, kept
+
+
 # ---------------------------------------------------------------------------- the log's record
 def test_log_carries_what_the_replay_needs(stand_run):
     run = load_run(stand_run)
@@ -54,6 +74,63 @@ def test_log_carries_what_the_replay_needs(stand_run):
     assert meta["contact_frames"] == {f"{s}_foot": robot.feet[s] for s in ("left", "right")}
     assert meta["foot_geometry"]["left_sole_link"] == [0.21, 0.13]
     assert run.contacts() == ["left_foot", "right_foot"]
+
+
+def talos_visual_count() -> int:
+    """The visual geometry objects of Talos's URDF, as Pinocchio parses them (the viewer's meshes)."""
+    robot = wbc.load_robot("talos")
+    _, _, visual = pin.buildModelsFromUrdf(robot.urdf_path, package_dirs=list(robot.package_dirs),
+                                           root_joint=pin.JointModelFreeFlyer())
+    return len(visual.geometryObjects)
+
+
+def test_a_robot_from_a_description_file_is_replayed_without_the_file(file_robot_run):
+    """The log keeps the description's text: the replay rebuilds the robot with the file gone
+    and its name unknown to the loader; the viewer's start (its page's robot and frames) works."""
+    import argparse
+
+    from sims.viewer.cli import start
+    from sims.viewer.scene import robot_models
+
+    out, path, kept = file_robot_run
+    run = load_run(out)
+    assert run.meta["robot"] == "my_talos"
+    assert run.meta["robot_description"] == {"source": str(path.resolve()), "toml": kept}
+    with pytest.raises(wbc.WbcError, match="my_talos"):
+        wbc.load_robot("my_talos")  # the name alone cannot give it back
+    assert not path.exists()
+    model, _, visual = robot_models(run.meta)
+    talos = wbc.load_robot("talos")
+    assert (model.nq, model.nv) == (talos.nq, talos.nv) == (run.q.shape[1], talos.nv)
+    assert len(visual.geometryObjects) == talos_visual_count()
+    for f in run.meta["frames"]:  # the run's added frames hang on the rebuilt model
+        assert model.existFrame(f["name"])
+    ns = argparse.Namespace(runs=[out], port=0, host="127.0.0.1", layout="side", offset=None, time=0.0, play=False,
+                            see_through=False)
+    server, replay = start(ns)
+    try:
+        assert replay.mesh_count == talos_visual_count()
+    finally:
+        replay.stop()
+        server.stop()
+
+
+def test_a_log_without_the_description_loads_the_robot_by_name(stand_run, file_robot_run):
+    """An older log (no ``robot_description``) of a built-in robot still loads by name; of a
+    robot whose file is gone, the error names the robot and the loader's reason."""
+    from sims.viewer.scene import robot_models
+
+    meta = dict(load_run(stand_run).meta)
+    assert meta.pop("robot_description")["toml"] == (ROOT / "wbc" / "robots" / "talos.toml").read_text()
+    _, _, visual = robot_models(meta)
+    assert len(visual.geometryObjects) == talos_visual_count()
+    meta = dict(load_run(file_robot_run[0]).meta)
+    meta.pop("robot_description")
+    with pytest.raises(ViewerError, match=r"robot 'my_talos'.*unknown robot 'my_talos'"):
+        robot_models(meta)
+    meta["robot_description"] = {"source": "/nowhere/robot.toml", "toml": "name = "}  # a damaged record
+    with pytest.raises(ViewerError, match=r"/nowhere/robot.toml.*not valid TOML"):
+        robot_models(meta)
 
 
 def test_static_scene_matches_the_geometry_that_built_it():

@@ -38,7 +38,7 @@ class RunView:
         self.server, self.run, self.prefix, self.ghost = server, run, prefix, ghost
         meta, log = run.meta, run.log
         self.root = server.scene.add_frame(prefix, position=np.asarray(offset, float), show_axes=False)
-        model, collision, visual = robot_models(run.robot, meta.get("frames", ()))
+        model, collision, visual = robot_models(meta)
         self.robot = RobotNodes(server, model, collision, visual, prefix, ghost=ghost)
         self.scene_count = add_static_scene(server, prefix, meta["scene"], ghost=ghost) if scene else 0
         self.attachments = Attachments(server, prefix, meta.get("attachments", ()))

@@ -5,7 +5,12 @@ Built once after the run from the behaviour, the plant and the run's configurati
 here runs inside the control loop). World frame, metres, seconds, newtons; quaternions are
 ``(x, y, z, w)`` (Pinocchio's and PyBullet's order). Keys:
 
-* ``behaviour``, ``robot`` (the :func:`wbc.load_robot` name), ``fell_at_s`` (None: no fall);
+* ``behaviour``, ``robot`` (the robot's name), ``fell_at_s`` (None: no fall);
+* ``robot_description`` (when the robot came from a description file, built-in or the user's):
+  ``source`` (the file's path when the run was made) and ``toml`` (its text), so the replay
+  rebuilds the robot the run had without the file, or the name meaning another robot
+  (files the text names by a relative path are looked for beside ``source`` first, as
+  :func:`wbc.robots.read_description` does);
 * ``scene``: the plant's static bodies as PyBullet draws them, one dict per visual shape:
   ``kind`` ("box": ``size`` = full extents; "cylinder": ``radius``, ``length`` along its local
   z; "sphere": ``radius``; "ground": the plane z = 0), ``position``, ``quaternion``, ``rgba``;
@@ -63,6 +68,7 @@ def _describe_run(beh, plant, config, metrics: dict) -> dict:
     meta = {
         "behaviour": beh.name,
         "robot": robot.name,
+        "robot_description": description_record(robot),
         "fell_at_s": metrics.get("fell_at_s"),
         "scene": static_scene(plant),
         "attachments": [_jsonable(e) for e in getattr(plant, "extra_collisions", []) if e.get("rgba") is not None],
@@ -85,6 +91,17 @@ def _describe_run(beh, plant, config, metrics: dict) -> dict:
     if events:
         meta["events"] = [_jsonable(e) for e in events]
     return meta
+
+
+def description_record(robot) -> dict | None:
+    """``{"source", "toml"}``: the description file ``robot`` was loaded from and its text as
+    read then (None: a robot built otherwise, e.g. :func:`wbc.load_urdf`, which the replay
+    then loads by name)."""
+    desc = getattr(robot, "description", None)
+    source, text = getattr(desc, "source", None), getattr(desc, "text", None)
+    if source is None or text is None:
+        return None
+    return {"source": str(source), "toml": text}
 
 
 def contact_models(beh, names: dict) -> dict:

@@ -1,7 +1,8 @@
 """The robot and the static scene of a run, as viser scene nodes.
 
-The robot comes from the same URDF that :func:`wbc.load_robot` gives the controller and the
-plant (``pin.buildModelsFromUrdf`` with a free-flyer root, so the logged ``q`` fits as is),
+The robot comes from the same URDF that :func:`wbc.load_robot` gave the controller and the
+plant (rebuilt from the description text the log kept; a log without it: from the name),
+built with ``pin.buildModelsFromUrdf`` and a free-flyer root, so the logged ``q`` fits as is,
 drawn by Pinocchio's :class:`~pinocchio.visualize.ViserVisualizer`. Frames the behaviour
 added to its model (``meta["frames"]``) are added again, so contact and push frames resolve.
 Static shapes are the plant's, as recorded in ``meta["scene"]`` (:mod:`sims.viewer.record`).
@@ -25,14 +26,28 @@ def wxyz(quat_xyzw) -> np.ndarray:
     return np.array([w, x, y, z])
 
 
-def robot_models(robot_name: str, frames=()):
-    """(model, collision model, visual model) of ``robot_name`` with the run's added frames."""
+def run_robot(meta: dict):
+    """The run's :class:`wbc.Robot`: from the description text the log kept
+    (``meta["robot_description"]``), else (a log without it) from its name, a built-in one."""
     import wbc
+    from wbc.robot import robot_from_description
+    from wbc.robots import description_from_text
 
+    record = meta.get("robot_description")
     try:
-        robot = wbc.load_robot(robot_name)
+        if record:
+            return robot_from_description(description_from_text(record["toml"], record["source"]))
+        return wbc.load_robot(meta["robot"])
     except wbc.WbcError as exc:
-        raise ViewerError(f"the run's robot: {exc}") from None
+        kept = f" (rebuilt from the description {record['source']} the log kept)" if record else ""
+        raise ViewerError(f"the run's robot {meta.get('robot')!r}{kept}: {exc}") from None
+
+
+def robot_models(meta: dict):
+    """(model, collision model, visual model) of the run's robot (:func:`run_robot`) with the
+    run's added frames (``meta["frames"]``)."""
+    robot = run_robot(meta)
+    robot_name, frames = robot.name, meta.get("frames", ())
     model, collision, visual = pin.buildModelsFromUrdf(robot.urdf_path, package_dirs=list(robot.package_dirs),
                                                        root_joint=pin.JointModelFreeFlyer())
     for f in frames:

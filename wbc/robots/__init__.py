@@ -82,6 +82,7 @@ class RobotDescription:
     added_frames: list[AddedFrame] = field(default_factory=list)
     collisions: list[dict] = field(default_factory=list)  # extra collision shapes for the plant
     behaviours: dict[str, dict] = field(default_factory=dict)  # per-behaviour parameters
+    text: str | None = None  # the TOML text it was read from (a run's log keeps it for its replay)
 
     def params(self, behaviour: str) -> dict:
         """The description's table of ``behaviour`` (e.g. ``"walk"``), {} when absent."""
@@ -209,12 +210,25 @@ def load_description(name_or_path) -> RobotDescription:
     """Read and check a description: a built-in name or a TOML file's path."""
     path = description_path(name_or_path)
     try:
-        with open(path, "rb") as fh:
-            data = tomllib.load(fh)
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as exc:
+        raise DescriptionError(f"{path}: not UTF-8 text, as TOML must be: {exc}") from None
+    return description_from_text(text, path)
+
+
+def description_from_text(text: str, source) -> RobotDescription:
+    """Read and check a description's TOML ``text``; ``source`` is the file it was (or will be
+    said to be) read from: errors name it and relative paths are resolved beside it first
+    (the file itself need not exist: a replay rebuilds a run's robot from the text its log kept)."""
+    source = Path(source)
+    try:
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise DescriptionError(f"{path}: not valid TOML: {exc}") from None
-    return read_description(data, path)
+        raise DescriptionError(f"{source}: not valid TOML: {exc}") from None
+    desc = read_description(data, source)
+    desc.text = text
+    return desc
 
 
-__all__ = ["AddedFrame", "DescriptionError", "RobotDescription", "builtin_names", "description_path", "load_description",
-           "read_description"]
+__all__ = ["AddedFrame", "DescriptionError", "RobotDescription", "builtin_names", "description_from_text",
+           "description_path", "load_description", "read_description"]
