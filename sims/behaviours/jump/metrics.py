@@ -21,7 +21,7 @@ def jump_metrics(beh, log, *, fell: bool) -> dict:
     ``max_foot_slip_m`` (horizontal, from 20 ms after the last touch-down to the end),
     ``landing_peak_force_n``, ``landing_rebounds`` (a sole unloaded again after its
     touch-down), ``max_base_tilt_deg``, ``max_torque_ratio`` (|τ|/τ_max, with the joint and
-    when) and ``push_torque_ratio`` (the six most loaded joints during the push-off)."""
+    when, and every joint tied at it) and ``push_torque_ratio`` (the six most loaded joints during the push-off)."""
     t = log["t"]
     dt = float(t[1] - t[0]) if len(t) > 1 else 1e-3
     i0 = int(np.searchsorted(t, min(beh.t_squat, t[-1])))
@@ -116,16 +116,36 @@ def _base_tilt_deg(q) -> np.ndarray:
     return np.degrees(np.arccos(np.clip(zz, -1.0, 1.0)))
 
 
+#: torque ratios within this of the largest are tied: joints at their limit, which the QP holds
+#: to its solver's tolerance, differ by round-off only (so which one is "the" largest would
+#: change from one process to the next)
+RATIO_TIE = 1e-6
+
+
+def _ranked(r: np.ndarray) -> list[int]:
+    """Joint indices by decreasing ratio; those tied with the largest (:data:`RATIO_TIE`) in
+    model order."""
+    top = float(r.max())
+    snapped = np.where(r >= top - RATIO_TIE, top, r)
+    return sorted(range(len(r)), key=lambda j: (-snapped[j], j))
+
+
 def _torque_metrics(beh, log) -> dict:
-    """|τ|/τ_max: the largest (joint, time) and the six most loaded joints of the push-off."""
+    """|τ|/τ_max: the largest (the first joint in model order of those tied at it, when it
+    first reaches it, and every tied joint) and the six most loaded joints of the push-off."""
     t = log["t"]
+    names = beh.robot.actuated_joint_names
     ratio = np.abs(log["tau"]) / beh.robot.torque_limits
-    k, j = np.unravel_index(int(np.argmax(ratio)), ratio.shape)
+    per_joint = ratio.max(axis=0)
+    order = _ranked(per_joint)
+    j, top = order[0], float(per_joint.max())
+    k = int(np.argmax(ratio[:, j] >= top - RATIO_TIE))
+    tied = [names[i] for i in order if per_joint[i] >= top - RATIO_TIE]
     push = (t >= beh.t_push) & (t < beh.t_takeoff)
     per_joint_push = {}
     if push.any():
         rp = ratio[push].max(axis=0)
-        for idx in np.argsort(rp)[::-1][:6]:
-            per_joint_push[beh.robot.actuated_joint_names[idx]] = float(rp[idx])
-    return {"max_torque_ratio": {"ratio": float(ratio[k, j]), "joint": beh.robot.actuated_joint_names[j], "t": float(t[k])},
+        for idx in _ranked(rp)[:6]:
+            per_joint_push[names[idx]] = float(rp[idx])
+    return {"max_torque_ratio": {"ratio": float(per_joint[j]), "joint": names[j], "t": float(t[k]), "joints_at_max": tied},
             "push_torque_ratio": per_joint_push}
