@@ -325,13 +325,80 @@ def test_two_runs_side_by_side_and_ghost(stand_run):
 
 
 # ---------------------------------------------------------------------------- in a real browser
+#: how long the page may take to reach a state [s]: software WebGL on a loaded machine draws a
+#: frame in seconds; a page that works gets there in a few, one that does not never does
+PAGE_TIMEOUT_S = 120.0
+POLL_S = 0.25
+
+
+def poll(sample, measure, done, what: str, timeout: float = PAGE_TIMEOUT_S):
+    """``sample()`` every :data:`POLL_S` until ``done(measure(value))``: the value; after
+    ``timeout``, an AssertionError naming ``what`` and the last measure."""
+    t0 = time.monotonic()
+    while True:
+        value = sample()
+        m = measure(value)
+        if done(m):
+            return value
+        if time.monotonic() - t0 > timeout:
+            raise AssertionError(f"the page did not reach the state '{what}' in {timeout:.0f} s (last: {m})")
+        time.sleep(POLL_S)
+
+
+def changed_share(a: np.ndarray, b: np.ndarray) -> float:
+    """The share of pixels whose colour changed by more than 30 grey levels in a channel."""
+    return float((np.abs(a - b).max(axis=2) > 30).mean()) if a.shape == b.shape else 1.0
+
+
+def settled_view(browser) -> np.ndarray:
+    """The 3D view once it is drawn (not blank) and has stopped changing (two screenshots in a
+    row alike: the meshes fade in as they arrive and the moved timeline is drawn)."""
+    from sims.viewer.snapshot import canvas_pixels, hide_notifications
+
+    previous = [None]
+
+    def sample():
+        hide_notifications(browser)
+        return canvas_pixels(browser, browser.screenshot()).astype(float)
+
+    def measure(img):
+        prev, previous[0] = previous[0], img
+        moved = changed_share(prev, img) if prev is not None else 1.0
+        return {"grey_std": round(float(img.std()), 1), "changed_since_last": moved}
+
+    return poll(sample, measure, lambda m: m["grey_std"] > 10.0 and m["changed_since_last"] < 1e-4,
+                "the 3D view drawn (grey std > 10) and still")
+
+
+def hiding_changes_the_view(browser, share: float, timeout: float = PAGE_TIMEOUT_S) -> None:
+    """Hiding the robot (its checkbox) changes more than ``share`` of the settled 3D view; a
+    view that settled before the browser had drawn the meshes is taken again (the robot shown
+    again first) until ``timeout``."""
+    from sims.viewer.snapshot import canvas_pixels, click_checkbox
+
+    t0 = time.monotonic()
+    while True:
+        shown = settled_view(browser)
+        click_checkbox(browser, "robot")
+        left = timeout - (time.monotonic() - t0)
+        try:
+            poll(lambda: canvas_pixels(browser, browser.screenshot()).astype(float), lambda img: changed_share(shown, img),
+                 lambda s: s > share, f"hiding the robot changes more than {share:.1%} of the view",
+                 timeout=max(min(20.0, left), 0.0))
+            return
+        except AssertionError:
+            if left <= 20.0:
+                raise
+            click_checkbox(browser, "robot")  # shown again, for a new settled view
+
+
 def test_page_in_headless_chromium(stand_run):
     """The page served by ``python -m sims view``: the robot's meshes load, the time slider
     moved by keys in the browser (End, then one step back) moves the replay to the log's time
-    stamps, the robot is on the
-    screen (hiding it changes the picture)."""
+    stamps, the robot is on the screen (hiding it changes the picture). Every step waits for
+    the page's state by polling it (a loaded machine's software WebGL draws slowly)."""
     from sims.viewer.browser import Browser
-    from sims.viewer.snapshot import canvas_pixels, click_checkbox, hide_notifications, press_on_time_slider, wait_state
+    from sims.viewer.snapshot import press_on_time_slider, wait_state
 
     t_log = np.load(stand_run / "log.npz")["t"]
     robot = wbc.load_robot("talos")
@@ -359,16 +426,8 @@ def test_page_in_headless_chromium(stand_run):
             press_on_time_slider(b, "ArrowLeft")  # one slider step is one logged step
             state = wait_state(b, lambda s: s["t"] < t_log[-1] - 1e-4, timeout=60)
             assert state["t"] == pytest.approx(t_log[-2], abs=5e-4)
-            time.sleep(2.0)
-            hide_notifications(b)
-            shown = canvas_pixels(b, b.screenshot()).astype(float)
-            assert shown.std() > 10.0, "the 3D view is blank"
-            click_checkbox(b, "robot")
-            time.sleep(1.5)
-            hidden = canvas_pixels(b, b.screenshot()).astype(float)
-        changed = np.abs(shown - hidden).max(axis=2) > 30
-        # the robot covers some of the view: hiding it changes a visible share of the pixels
-        assert changed.mean() > 0.003, f"hiding the robot changed {changed.mean():.2%} of the view"
+            # the robot covers some of the view: hiding it changes a visible share of the pixels
+            hiding_changes_the_view(b, share=0.003)
     finally:
         proc.terminate()
         try:
