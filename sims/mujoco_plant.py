@@ -123,7 +123,8 @@ class MuJoCoPlant(PlantBase):
         if extra_collisions is None:
             extra_collisions = getattr(robot, "extra_collisions", ())
         self.extra_collisions = [dict(e) for e in extra_collisions]
-        patched, self.urdf_notes = patch_urdf(robot.urdf_path, robot.package_dirs, extra_collisions=self.extra_collisions)
+        patched, self.urdf_notes = patch_urdf(robot.urdf_path, robot.package_dirs, extra_collisions=self.extra_collisions,
+                                              inertia_fixes=getattr(robot, "inertia_fixes", None))
         try:
             self.spec = self._load_spec(patched)
         finally:

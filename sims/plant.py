@@ -59,7 +59,7 @@ def _resolve_mesh(filename: str, urdf_dir: Path, package_dirs) -> str | None:
 
 
 def patch_urdf(urdf_path: str, package_dirs=(), out_path: str | None = None,
-               extra_collisions=(), com_shifts=None) -> tuple[str, list[str]]:
+               extra_collisions=(), com_shifts=None, inertia_fixes=None) -> tuple[str, list[str]]:
     """Write a copy of ``urdf_path`` that PyBullet parses exactly like Pinocchio does.
 
     * ``package://`` (and relative) mesh paths become absolute, using ``package_dirs``;
@@ -72,7 +72,11 @@ def patch_urdf(urdf_path: str, package_dirs=(), out_path: str | None = None,
     * ``extra_collisions`` (see :class:`PyBulletPlant`) are appended to their links as
       ``<collision>`` elements (a tool held in a hand: collision only, no mass);
     * ``com_shifts`` ({URDF link: (x, y, z)}, metres in the link frame) move those links'
-      ``<inertial>`` origins (see :meth:`PyBulletPlant.shift_com`).
+      ``<inertial>`` origins (see :meth:`PyBulletPlant.shift_com`);
+    * ``inertia_fixes`` ({URDF link: {"izz": ...}}, the robot description's ``[inertia]``, also
+      applied to the controller's model) replace entries of those links' ``<inertia>``; a
+      tensor left that no rigid body has (principal moments a + b < c) is refused, naming the
+      link: PyBullet would zero it silently.
 
     Returns ``(path, notes)``: the patched file and a list of what was changed.
     """
@@ -91,11 +95,30 @@ def patch_urdf(urdf_path: str, package_dirs=(), out_path: str | None = None,
         _add_extra_collision(links, spec, urdf_path, notes)
     for lname, offset in (com_shifts or {}).items():
         _shift_com(links, lname, offset, urdf_path, notes)
+    for lname, entries in (inertia_fixes or {}).items():
+        links[lname].find("inertial/inertia").attrib.update({k: repr(float(v)) for k, v in entries.items()})
+        notes.append(f"{lname}: inertia {entries} (the robot description's correction)")
+    for lname, link in links.items():
+        _check_inertia(link, urdf_path)
     if out_path is None:
         fd, out_path = tempfile.mkstemp(suffix=".urdf", prefix=urdf_path.stem + "_pybullet_")
         os.close(fd)
     tree.write(out_path, xml_declaration=True, encoding="utf-8")
     return out_path, notes
+
+
+def _check_inertia(link, urdf_path: Path) -> None:
+    """Refuse a tensor that violates the triangle inequality (PyBullet sets it to zero)."""
+    tensor = link.find("inertial/inertia")
+    if tensor is None:
+        return
+    e = {k: float(tensor.get(k, 0.0)) for k in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")}
+    w = np.linalg.eigvalsh(np.array([[e["ixx"], e["ixy"], e["ixz"]], [e["ixy"], e["iyy"], e["iyz"]],
+                                     [e["ixz"], e["iyz"], e["izz"]]]))
+    if w[0] < 0 or w[0] + w[1] < w[2] * (1.0 - 1e-9):
+        raise WbcError(f"{urdf_path}: link {link.get('name')!r} has an inertia tensor no rigid body has (principal "
+                       f"moments {w[0]:.3g}, {w[1]:.3g}, {w[2]:.3g} kg m²: the two smaller sum to less than the "
+                       "largest); PyBullet would zero it: correct it in the robot description's [inertia] table")
 
 
 def _fix_geometries(link, urdf_path: Path, package_dirs, notes: list) -> None:
@@ -431,6 +454,7 @@ class PyBulletPlant(PlantBase):
         plant's dynamics options; ``self.com_shifts`` move link CoMs in the loaded copy."""
         c, robot = self.client, self.robot
         patched, self.urdf_notes = patch_urdf(robot.urdf_path, robot.package_dirs, extra_collisions=self.extra_collisions,
+                                              inertia_fixes=getattr(robot, "inertia_fixes", None),
                                               com_shifts=self.com_shifts)
         try:
             flags = pb.URDF_USE_INERTIA_FROM_FILE

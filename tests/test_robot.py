@@ -154,3 +154,51 @@ def test_frame_pose_lists_are_the_placement_of_the_current_state():
     assert abs(t2[0] - t[0] - 0.1) < 1e-12  # the base moved 10 cm along x
     with pytest.raises(wbc.WbcError, match="update"):
         wbc.load_robot("talos").frame_pose_lists(fid)
+
+
+def test_an_inertia_no_rigid_body_has_is_corrected_in_model_and_plant_alike(tmp_path):
+    """romeo_small.urdf's RShoulderYawLink and RElbowYawLink tensors break the triangle inequality
+    (izz one decimal place below their left mirrors'); romeo.toml's [inertia] corrects them: the
+    controller's model and PyBullet then hold the same principal moments, within 1 % of the
+    mirrored left link's; without the correction the plant refuses the URDF, naming the link."""
+    from sims.plant import PyBulletPlant
+    from wbc.robots import BUILTIN_DIR
+
+    robot = wbc.load_robot("romeo")
+    model = robot.model
+    with PyBulletPlant(robot) as plant:
+        sim = plant.link_inertias()
+    for joint in ("RShoulderYaw", "RElbowYaw"):
+        link = f"{joint}Link"
+        moments = np.linalg.eigvalsh(model.inertias[model.getJointId(joint)].inertia)  # one body per joint here
+        mirror = np.linalg.eigvalsh(model.inertias[model.getJointId("L" + joint[1:])].inertia)
+        assert moments[0] + moments[1] >= moments[2]
+        np.testing.assert_allclose(np.sort(sim[link][1]), moments, rtol=1e-6)
+        np.testing.assert_allclose(moments, mirror, rtol=1e-2)
+    text = (BUILTIN_DIR / "romeo.toml").read_text()
+    start = text.index("[inertia]")
+    path = tmp_path / "romeo.toml"
+    path.write_text(text[:start] + text[text.index("[hands]", start):])
+    with pytest.raises(wbc.WbcError, match="RShoulderYawLink.*no rigid body"):
+        PyBulletPlant(wbc.load_robot(str(path)))
+
+
+@pytest.mark.parametrize("table, message", [
+    ("RShoulderYawLnk = { izz = 0.0066 }", "inertia names 'RShoulderYawLnk', not a URDF link with an <inertial> "
+                                           "(did you mean 'RShoulderYawLink'"),
+    ("RShoulderYawLink = { izx = 0.0066 }", "unknown key 'inertia.RShoulderYawLink.izx'"),
+    ("RShoulderYawLink = { izz = '0.0066' }", "inertia.RShoulderYawLink.izz must be a number"),
+    ("RShoulderYawLink = { izz = 0.1 }", "the corrected inertia of 'RShoulderYawLink' is one no rigid body has"),
+])
+def test_a_bad_inertia_table_is_refused_naming_the_description_and_the_link(tmp_path, table, message):
+    """izz = 0.1 kg m² is over ten times the sum of the link's other two principal moments
+    (about 0.0007 and 0.0065 kg m²): the triangle inequality fails the other way round."""
+    from wbc.robots import BUILTIN_DIR, DescriptionError
+
+    text = (BUILTIN_DIR / "romeo.toml").read_text()
+    start = text.index("[inertia]")
+    path = tmp_path / "romeo.toml"
+    path.write_text(text[:start] + "[inertia]\n" + table + "\n\n" + text[text.index("[hands]", start):])
+    with pytest.raises(DescriptionError) as err:
+        wbc.load_robot(str(path))
+    assert message in str(err.value) and str(path) in str(err.value)

@@ -458,7 +458,9 @@ def robot_from_description(desc, **kwargs) -> Robot:
     where = str(desc.source or desc.name)
     try:
         _apply_description(robot, desc)
-    except UnknownFrameError as exc:
+        if desc.inertia:
+            urdf_inertia_fixes(robot, desc.inertia)
+    except WbcError as exc:  # an unknown frame or link, a corrected tensor that is not one
         raise DescriptionError(f"{where}: {exc}") from None
     robot.reference_postures["half_sitting"] = _place_on_ground(robot, _reference_posture(robot, desc, where, DescriptionError))
     return robot
@@ -481,6 +483,55 @@ def _apply_description(robot: Robot, desc) -> None:
     robot.sole_clearance = desc.sole_clearance
     robot.description = desc
     robot.extra_collisions = [dict(c) for c in desc.collisions]
+
+
+def urdf_link_inertia(link) -> tuple[float, np.ndarray, np.ndarray]:
+    """(mass, CoM, 3×3 tensor about the CoM in the link frame) of a URDF ``<link>`` element."""
+    inertial = link.find("inertial")
+    origin = inertial.find("origin")
+    xyz = np.array([float(x) for x in (origin.get("xyz", "0 0 0") if origin is not None else "0 0 0").split()])
+    rpy = [float(x) for x in (origin.get("rpy", "0 0 0") if origin is not None else "0 0 0").split()]
+    e = {k: float(inertial.find("inertia").get(k, 0.0)) for k in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")}
+    Ic = np.array([[e["ixx"], e["ixy"], e["ixz"]], [e["ixy"], e["iyy"], e["iyz"]], [e["ixz"], e["iyz"], e["izz"]]])
+    R = pin.rpy.rpyToMatrix(*rpy)
+    return float(inertial.find("mass").get("value")), xyz, R @ Ic @ R.T
+
+
+def urdf_inertia_fixes(robot: Robot, fixes: dict) -> None:
+    """Replace URDF links' rotational inertia in ``robot.model`` by the corrected entries
+    ``fixes`` ({link: {"izz": ..., ...}}, the tensor in the link's inertial frame): each
+    link's rigid body is taken out of its joint's lumped inertia and put back corrected (the
+    dynamic parameters are linear in the bodies). Kept in ``robot.inertia_fixes`` for the plant."""
+    import xml.etree.ElementTree as ET
+
+    links = {link.get("name"): link for link in ET.parse(robot.urdf_path).getroot().findall("link")}
+    model = robot.model
+    for name, entries in fixes.items():
+        if name not in links or links[name].find("inertial") is None:
+            near = difflib.get_close_matches(name, [k for k, v in links.items() if v.find("inertial") is not None], 3)
+            raise WbcError(f"inertia names {name!r}, not a URDF link with an <inertial>"
+                           + (f" (did you mean {', '.join(map(repr, near))}?)" if near else ""))
+        link = links[name]
+        m, c, I_old = urdf_link_inertia(link)
+        tensor = link.find("inertial/inertia")
+        saved = dict(tensor.attrib)
+        tensor.attrib.update({k: repr(v) for k, v in entries.items()})
+        _, _, I_new = urdf_link_inertia(link)
+        tensor.attrib.clear()
+        tensor.attrib.update(saved)
+        w = np.linalg.eigvalsh(I_new)
+        if w[0] <= 0 or w[0] + w[1] < w[2] * (1.0 - 1e-9):
+            raise WbcError(f"the corrected inertia of {name!r} is one no rigid body has (principal moments "
+                           f"{w[0]:.3g}, {w[1]:.3g}, {w[2]:.3g} kg m²: each must be positive and the two smaller "
+                           "must sum to at least the largest)")
+        frame = model.frames[robot.frame_id(name)]
+        P, j = frame.placement, frame.parentJoint
+        dp = (model.inertias[j].toDynamicParameters() - P.act(pin.Inertia(m, c, I_old)).toDynamicParameters()
+              + P.act(pin.Inertia(m, c, I_new)).toDynamicParameters())
+        model.inertias[j] = pin.Inertia.FromDynamicParameters(dp)
+    robot.data = model.createData()
+    robot._state_key = None
+    robot.inertia_fixes = {k: dict(v) for k, v in fixes.items()}
 
 
 def _reference_posture(robot: Robot, desc, where: str, error) -> np.ndarray:

@@ -30,7 +30,7 @@ DEFAULT_ARM_KEYWORDS = ("arm", "shoulder", "elbow", "wrist", "gripper", "hand")
 #: refused, naming the nearest known one (a typo would otherwise be ignored silently).
 _KEYS = {
     None: {"name", "urdf", "srdf", "package_dirs", "passive_joints", "feet", "hands", "frames", "joints",
-           "added_frames", "posture", "collisions", "walk", "jump", "window", "ladder", "stand"},
+           "added_frames", "posture", "collisions", "inertia", "walk", "jump", "window", "ladder", "stand"},
     "feet": {"left", "right", "sole", "clearance"},
     "hands": {"left", "right"},
     "frames": {"pelvis", "torso", "head"},
@@ -81,6 +81,7 @@ class RobotDescription:
     passive_joints: tuple[str, ...] = ()
     added_frames: list[AddedFrame] = field(default_factory=list)
     collisions: list[dict] = field(default_factory=list)  # extra collision shapes for the plant
+    inertia: dict[str, dict[str, float]] = field(default_factory=dict)  # URDF link -> corrected tensor entries
     behaviours: dict[str, dict] = field(default_factory=dict)  # per-behaviour parameters
     text: str | None = None  # the TOML text it was read from (a run's log keeps it for its replay)
 
@@ -197,8 +198,30 @@ def read_description(data: dict, source: Path | None = None) -> RobotDescription
         passive_joints=tuple(str(j) for j in data.get("passive_joints", [])),
         added_frames=added,
         collisions=[dict(c) for c in data.get("collisions", [])],
+        inertia=_inertia_fixes(data.get("inertia", {}), where),
         behaviours={k: dict(data[k]) for k in ("stand", "walk", "jump", "window", "ladder") if k in data},
     )
+
+
+_TENSOR_KEYS = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
+
+
+def _inertia_fixes(table, where: str) -> dict:
+    """``[inertia]``: URDF link -> the entries of its ``<inertia>`` (kg m², about the link's CoM
+    in its inertial frame) that replace the URDF's, for a tensor no rigid body has."""
+    if not isinstance(table, dict):
+        raise DescriptionError(f"{where}: 'inertia' must be a table of links")
+    out = {}
+    for link, entries in table.items():
+        if not isinstance(entries, dict) or not entries:
+            raise DescriptionError(f"{where}: inertia.{link} must be a table of {list(_TENSOR_KEYS)}")
+        for key, value in entries.items():
+            if key not in _TENSOR_KEYS:
+                raise DescriptionError(f"{where}: unknown key 'inertia.{link}.{key}'; known: {list(_TENSOR_KEYS)}")
+            if not isinstance(value, (int, float)):
+                raise DescriptionError(f"{where}: inertia.{link}.{key} must be a number, got {value!r}")
+        out[str(link)] = {k: float(v) for k, v in entries.items()}
+    return out
 
 
 def _resolve_dir(value: str, base: Path | None) -> Path:
