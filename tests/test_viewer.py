@@ -10,6 +10,7 @@ points.
 
 from __future__ import annotations
 
+import json
 import re
 import socket
 import subprocess
@@ -280,6 +281,25 @@ def test_log_of_an_older_format(stand_run, tmp_path):
     np.savez_compressed(folder / "log.npz", **old)
     with pytest.raises(ViewerError, match="format_version, meta, q"):
         load_run(folder)
+
+
+def test_the_hint_gives_the_description_file_of_a_robot_given_as_one(stand_run, file_robot_run, tmp_path):
+    """A log the viewer refuses (here: its meta record lacks the scene) says to run again with
+    the ``--robot`` the run had: the description file's path, or a built-in robot's name."""
+    out, path, _ = file_robot_run
+    for run, robot in ((out, str(path.resolve())), (stand_run, "talos")):
+        with np.load(run / "log.npz") as z:
+            log = {k: z[k] for k in z.files}
+        meta = json.loads(str(log["meta"]))
+        del meta["scene"]
+        log["meta"] = np.array(json.dumps(meta))
+        folder = tmp_path / run.name
+        folder.mkdir()
+        np.savez_compressed(folder / "log.npz", **log)
+        (folder / "metrics.json").write_text((run / "metrics.json").read_text())
+        with pytest.raises(ViewerError, match="meta record has no 'scene'") as err:
+            load_run(folder)
+        assert f"python -m sims stand --robot {robot} --out {folder}" in str(err.value)
 
 
 def test_port_in_use(stand_run):

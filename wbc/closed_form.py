@@ -42,10 +42,11 @@ def regularized_energy(W: np.ndarray, eps: float) -> np.ndarray:
 
 
 # Cholesky factorisations by LAPACK directly (as in :mod:`wbc.dynamics`): scipy's
-# cho_factor / cho_solve cost 5–10 µs of checks and copies per call around a 1–3 µs
-# factorisation or solve, and dposv factors and solves in one call. A factor is the
-# upper-triangular U of a = UᵀU of the *logical* matrix (its upper triangle is read, as by
-# cho_factor's default), kept as cho_factor's (c, lower) pair (``sla.cho_solve`` accepts it).
+# cho_factor / cho_solve wrap each call in checks and copies that cost several times the
+# factorisation or solve of matrices this small, and dposv factors and solves in one call. A
+# factor is the upper-triangular U of a = UᵀU of the *logical* matrix (its upper triangle is
+# read, as by cho_factor's default), kept as cho_factor's (c, lower) pair (``sla.cho_solve``
+# accepts it).
 def _not_positive_definite(info: int):
     """cho_factor's error for a LAPACK ``info`` > 0."""
     if info < 0:  # pragma: no cover - shapes are checked by the callers

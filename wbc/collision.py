@@ -41,7 +41,7 @@ from .limits import Limit, LimitRows
 _GJK_TOLERANCE = 1e-9  # coal's default 1e-6 leaves ~1e-5 of relative error in a cylinder's normal
 
 #: up to this many pairs left by the boxes, coal is called on them directly (the segment
-#: stage costs ~50 µs, what ~15 coal calls do, and saves only the calls it rules out)
+#: stage costs what ~15 coal calls do, and saves only the calls it rules out)
 _SEGMENT_STAGE_MIN_PAIRS = 24
 
 def _segment_distances(p1, q1, p2, q2) -> np.ndarray:

@@ -213,11 +213,12 @@ def fitted_capsules(robot, links, *, margin: float = 0.0, suffix: str = "_capsul
     m), the smallest by volume along the principal axes of its hull points or the link frame's
     axes, named ``<link><suffix>``.
 
-    A capsule costs ~2 µs per distance against a primitive obstacle (a mesh's convex hull ~10 µs)
-    and its distance is smooth. With points x projected on the axis a through their mean m,
-    t = (x − m)·a and radial offset ρ, the radius is R = max ρ and the segment [t₀, t₁] is the
-    shortest that keeps every point inside: t₁ = max(t − √(R² − ρ²)), t₀ = min(t + √(R² − ρ²));
-    when t₀ > t₁ (a compact link) it is the sphere about the range's centre."""
+    A capsule's distance to a primitive obstacle is cheaper than a mesh's convex hull's
+    (docs/collision.md, Cost) and smooth. With points x projected on the axis a through their
+    mean m, t = (x − m)·a and radial offset ρ, the radius is R = max ρ and the segment [t₀, t₁]
+    is the shortest that keeps every point inside: t₁ = max(t − √(R² − ρ²)),
+    t₀ = min(t + √(R² − ρ²)); when t₀ > t₁ (a compact link) it is the sphere about the range's
+    centre."""
     margin = _finite_positive("margin", margin, allow_zero=True)
     links = list(links)
     gm = _urdf_geometry(robot)

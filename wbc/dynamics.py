@@ -122,7 +122,8 @@ def contact_dynamics(robot, contacts=()) -> ContactDynamics:
     m = Jc.shape[0]
     JcAinv = Jc @ Ainv
     Lc_inv = JcAinv @ Jc.T
-    # Cholesky Λ_c⁻¹ = UᵀU by LAPACK directly: scipy's cho_factor costs ≈ 50 µs more per call
+    # Cholesky Λ_c⁻¹ = UᵀU by LAPACK directly: scipy's cho_factor adds checks and copies that
+    # cost more than the factorisation of so small a matrix
     U, info = _dpotrf(Lc_inv, lower=0, clean=1, overwrite_a=1)
     piv = U.diagonal().tolist()  # a Cholesky factor's diagonal is positive
     if info != 0 or min(piv) ** 2 < CONTACT_RANK_TOL * max(piv) ** 2:

@@ -258,7 +258,7 @@ _SERIAL = [0]
 
 def _contact_block(c):
     """(C_i, d_i at activation 1, serial) of one contact, rebuilt when any attribute but
-    ``activation`` changed since the last call (a dict comparison, ≈ 0.3 µs)."""
+    ``activation`` changed since the last call (a dict comparison: far cheaper than the rebuild)."""
     attrs = vars(c)
     entry = _BLOCKS.get(c)
     if entry is not None:

@@ -68,11 +68,36 @@ class Run:
         return min(max(i, 0), len(self.t) - 1)
 
 
-def _regenerate_hint(folder: Path, metrics: dict) -> str:
-    beh = metrics.get("behaviour", "<behaviour>")
-    robot = metrics.get("robot")
+def _regenerate_hint(folder: Path, metrics: dict, meta: dict | None = None) -> str:
+    """The command that writes the folder again; ``meta`` (the log's, when it could be read)
+    gives the description file of a robot that was given as one."""
+    meta = meta if isinstance(meta, dict) else {}
+    beh = meta.get("behaviour") or metrics.get("behaviour", "<behaviour>")
+    robot = _robot_argument(meta, metrics)
     extra = f" --robot {robot}" if robot else ""
     return f"regenerate it with: python -m sims {beh}{extra} --out {folder} (and the run's other options)"
+
+
+def _robot_argument(meta: dict, metrics: dict) -> str | None:
+    """``--robot`` of the run: the description file's path the run read (a robot given as a
+    file), else the robot's name (a built-in description is named by it)."""
+    from wbc.robots import BUILTIN_DIR
+
+    name = meta.get("robot") or metrics.get("robot")
+    record = meta.get("robot_description")
+    source = record.get("source") if isinstance(record, dict) else None
+    if source and not (Path(source).parent == BUILTIN_DIR and Path(source).stem == name):
+        return str(source)
+    return name
+
+
+def _readable_meta(log: dict) -> dict:
+    """The log's meta record if it is readable JSON (for the hint of a log the viewer refuses)."""
+    try:
+        meta = json.loads(str(log["meta"]))
+    except (KeyError, ValueError):
+        return {}
+    return meta if isinstance(meta, dict) else {}
 
 
 def load_run(folder) -> Run:
@@ -108,7 +133,7 @@ def load_run(folder) -> Run:
     if missing:
         raise ViewerError(f"{lpath}: a log of an older format, without {', '.join(missing)} (the scene, robot, "
                           f"pushes and footsteps the replay needs are saved from log format {LOG_FORMAT_VERSION} on); "
-                          f"{_regenerate_hint(folder, metrics)}")
+                          f"{_regenerate_hint(folder, metrics, _readable_meta(log))}")
     if version > LOG_FORMAT_VERSION:
         raise ViewerError(f"{lpath}: log format {version} is newer than this viewer's {LOG_FORMAT_VERSION}: update the toolbox")
     try:
@@ -117,7 +142,7 @@ def load_run(folder) -> Run:
         raise ViewerError(f"{lpath}: its meta record is not valid JSON ({exc}); {_regenerate_hint(folder, metrics)}") from None
     for key in ("robot", "scene"):
         if key not in meta:
-            raise ViewerError(f"{lpath}: its meta record has no {key!r}; {_regenerate_hint(folder, metrics)}")
+            raise ViewerError(f"{lpath}: its meta record has no {key!r}; {_regenerate_hint(folder, metrics, meta)}")
     n = len(log["t"])
     if n == 0:
         raise ViewerError(f"{lpath}: the log has no step (the run stopped before its first control step)")
