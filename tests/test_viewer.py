@@ -10,6 +10,7 @@ points.
 
 from __future__ import annotations
 
+import json
 import re
 import socket
 import subprocess
@@ -42,6 +43,26 @@ def stand_run(tmp_path_factory):
     return out
 
 
+@pytest.fixture(scope="module")
+def file_robot_run(tmp_path_factory):
+    """A 0.05 s stand of a robot given as a description file: talos.toml copied elsewhere under
+    another name (which names no built-in robot); the file is gone before the replay."""
+    from wbc.robots import BUILTIN_DIR
+
+    base = tmp_path_factory.mktemp("viewer_file_robot")
+    text = (BUILTIN_DIR / "talos.toml").read_text()
+    assert 'name = "talos"' in text
+    path = base / "descriptions" / "my_robot.toml"
+    path.parent.mkdir()
+    path.write_text(text.replace('name = "talos"', 'name = "my_talos"', 1))
+    out = base / "run"
+    assert sims_main(["stand", "--robot", str(path), "--duration", "0.05", "--out", str(out), "--quiet",
+                      "--no-baseline"]) == 0
+    kept = path.read_text()
+    path.unlink()
+    return out, path, kept
+
+
 # ---------------------------------------------------------------------------- the log's record
 def test_log_carries_what_the_replay_needs(stand_run):
     run = load_run(stand_run)
@@ -54,6 +75,63 @@ def test_log_carries_what_the_replay_needs(stand_run):
     assert meta["contact_frames"] == {f"{s}_foot": robot.feet[s] for s in ("left", "right")}
     assert meta["foot_geometry"]["left_sole_link"] == [0.21, 0.13]
     assert run.contacts() == ["left_foot", "right_foot"]
+
+
+def talos_visual_count() -> int:
+    """The visual geometry objects of Talos's URDF, as Pinocchio parses them (the viewer's meshes)."""
+    robot = wbc.load_robot("talos")
+    _, _, visual = pin.buildModelsFromUrdf(robot.urdf_path, package_dirs=list(robot.package_dirs),
+                                           root_joint=pin.JointModelFreeFlyer())
+    return len(visual.geometryObjects)
+
+
+def test_a_robot_from_a_description_file_is_replayed_without_the_file(file_robot_run):
+    """The log keeps the description's text: the replay rebuilds the robot with the file gone
+    and its name unknown to the loader; the viewer's start (its page's robot and frames) works."""
+    import argparse
+
+    from sims.viewer.cli import start
+    from sims.viewer.scene import robot_models
+
+    out, path, kept = file_robot_run
+    run = load_run(out)
+    assert run.meta["robot"] == "my_talos"
+    assert run.meta["robot_description"] == {"source": str(path.resolve()), "toml": kept}
+    with pytest.raises(wbc.WbcError, match="my_talos"):
+        wbc.load_robot("my_talos")  # the name alone cannot give it back
+    assert not path.exists()
+    model, _, visual = robot_models(run.meta)
+    talos = wbc.load_robot("talos")
+    assert (model.nq, model.nv) == (talos.nq, talos.nv) == (run.q.shape[1], talos.nv)
+    assert len(visual.geometryObjects) == talos_visual_count()
+    for f in run.meta["frames"]:  # the run's added frames hang on the rebuilt model
+        assert model.existFrame(f["name"])
+    ns = argparse.Namespace(runs=[out], port=0, host="127.0.0.1", layout="side", offset=None, time=0.0, play=False,
+                            see_through=False)
+    server, replay = start(ns)
+    try:
+        assert replay.mesh_count == talos_visual_count()
+    finally:
+        replay.stop()
+        server.stop()
+
+
+def test_a_log_without_the_description_loads_the_robot_by_name(stand_run, file_robot_run):
+    """An older log (no ``robot_description``) of a built-in robot still loads by name; of a
+    robot whose file is gone, the error names the robot and the loader's reason."""
+    from sims.viewer.scene import robot_models
+
+    meta = dict(load_run(stand_run).meta)
+    assert meta.pop("robot_description")["toml"] == (ROOT / "wbc" / "robots" / "talos.toml").read_text()
+    _, _, visual = robot_models(meta)
+    assert len(visual.geometryObjects) == talos_visual_count()
+    meta = dict(load_run(file_robot_run[0]).meta)
+    meta.pop("robot_description")
+    with pytest.raises(ViewerError, match=r"robot 'my_talos'.*unknown robot 'my_talos'"):
+        robot_models(meta)
+    meta["robot_description"] = {"source": "/nowhere/robot.toml", "toml": "name = "}  # a damaged record
+    with pytest.raises(ViewerError, match=r"/nowhere/robot.toml.*not valid TOML"):
+        robot_models(meta)
 
 
 def test_static_scene_matches_the_geometry_that_built_it():
@@ -205,6 +283,25 @@ def test_log_of_an_older_format(stand_run, tmp_path):
         load_run(folder)
 
 
+def test_the_hint_gives_the_description_file_of_a_robot_given_as_one(stand_run, file_robot_run, tmp_path):
+    """A log the viewer refuses (here: its meta record lacks the scene) says to run again with
+    the ``--robot`` the run had: the description file's path, or a built-in robot's name."""
+    out, path, _ = file_robot_run
+    for run, robot in ((out, str(path.resolve())), (stand_run, "talos")):
+        with np.load(run / "log.npz") as z:
+            log = {k: z[k] for k in z.files}
+        meta = json.loads(str(log["meta"]))
+        del meta["scene"]
+        log["meta"] = np.array(json.dumps(meta))
+        folder = tmp_path / run.name
+        folder.mkdir()
+        np.savez_compressed(folder / "log.npz", **log)
+        (folder / "metrics.json").write_text((run / "metrics.json").read_text())
+        with pytest.raises(ViewerError, match="meta record has no 'scene'") as err:
+            load_run(folder)
+        assert f"python -m sims stand --robot {robot} --out {folder}" in str(err.value)
+
+
 def test_port_in_use(stand_run):
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
@@ -248,13 +345,80 @@ def test_two_runs_side_by_side_and_ghost(stand_run):
 
 
 # ---------------------------------------------------------------------------- in a real browser
+#: how long the page may take to reach a state [s]: software WebGL on a loaded machine draws a
+#: frame in seconds; a page that works gets there in a few, one that does not never does
+PAGE_TIMEOUT_S = 120.0
+POLL_S = 0.25
+
+
+def poll(sample, measure, done, what: str, timeout: float = PAGE_TIMEOUT_S):
+    """``sample()`` every :data:`POLL_S` until ``done(measure(value))``: the value; after
+    ``timeout``, an AssertionError naming ``what`` and the last measure."""
+    t0 = time.monotonic()
+    while True:
+        value = sample()
+        m = measure(value)
+        if done(m):
+            return value
+        if time.monotonic() - t0 > timeout:
+            raise AssertionError(f"the page did not reach the state '{what}' in {timeout:.0f} s (last: {m})")
+        time.sleep(POLL_S)
+
+
+def changed_share(a: np.ndarray, b: np.ndarray) -> float:
+    """The share of pixels whose colour changed by more than 30 grey levels in a channel."""
+    return float((np.abs(a - b).max(axis=2) > 30).mean()) if a.shape == b.shape else 1.0
+
+
+def settled_view(browser) -> np.ndarray:
+    """The 3D view once it is drawn (not blank) and has stopped changing (two screenshots in a
+    row alike: the meshes fade in as they arrive and the moved timeline is drawn)."""
+    from sims.viewer.snapshot import canvas_pixels, hide_notifications
+
+    previous = [None]
+
+    def sample():
+        hide_notifications(browser)
+        return canvas_pixels(browser, browser.screenshot()).astype(float)
+
+    def measure(img):
+        prev, previous[0] = previous[0], img
+        moved = changed_share(prev, img) if prev is not None else 1.0
+        return {"grey_std": round(float(img.std()), 1), "changed_since_last": moved}
+
+    return poll(sample, measure, lambda m: m["grey_std"] > 10.0 and m["changed_since_last"] < 1e-4,
+                "the 3D view drawn (grey std > 10) and still")
+
+
+def hiding_changes_the_view(browser, share: float, timeout: float = PAGE_TIMEOUT_S) -> None:
+    """Hiding the robot (its checkbox) changes more than ``share`` of the settled 3D view; a
+    view that settled before the browser had drawn the meshes is taken again (the robot shown
+    again first) until ``timeout``."""
+    from sims.viewer.snapshot import canvas_pixels, click_checkbox
+
+    t0 = time.monotonic()
+    while True:
+        shown = settled_view(browser)
+        click_checkbox(browser, "robot")
+        left = timeout - (time.monotonic() - t0)
+        try:
+            poll(lambda: canvas_pixels(browser, browser.screenshot()).astype(float), lambda img: changed_share(shown, img),
+                 lambda s: s > share, f"hiding the robot changes more than {share:.1%} of the view",
+                 timeout=max(min(20.0, left), 0.0))
+            return
+        except AssertionError:
+            if left <= 20.0:
+                raise
+            click_checkbox(browser, "robot")  # shown again, for a new settled view
+
+
 def test_page_in_headless_chromium(stand_run):
     """The page served by ``python -m sims view``: the robot's meshes load, the time slider
     moved by keys in the browser (End, then one step back) moves the replay to the log's time
-    stamps, the robot is on the
-    screen (hiding it changes the picture)."""
+    stamps, the robot is on the screen (hiding it changes the picture). Every step waits for
+    the page's state by polling it (a loaded machine's software WebGL draws slowly)."""
     from sims.viewer.browser import Browser
-    from sims.viewer.snapshot import canvas_pixels, click_checkbox, hide_notifications, press_on_time_slider, wait_state
+    from sims.viewer.snapshot import press_on_time_slider, wait_state
 
     t_log = np.load(stand_run / "log.npz")["t"]
     robot = wbc.load_robot("talos")
@@ -282,16 +446,8 @@ def test_page_in_headless_chromium(stand_run):
             press_on_time_slider(b, "ArrowLeft")  # one slider step is one logged step
             state = wait_state(b, lambda s: s["t"] < t_log[-1] - 1e-4, timeout=60)
             assert state["t"] == pytest.approx(t_log[-2], abs=5e-4)
-            time.sleep(2.0)
-            hide_notifications(b)
-            shown = canvas_pixels(b, b.screenshot()).astype(float)
-            assert shown.std() > 10.0, "the 3D view is blank"
-            click_checkbox(b, "robot")
-            time.sleep(1.5)
-            hidden = canvas_pixels(b, b.screenshot()).astype(float)
-        changed = np.abs(shown - hidden).max(axis=2) > 30
-        # the robot covers some of the view: hiding it changes a visible share of the pixels
-        assert changed.mean() > 0.003, f"hiding the robot changed {changed.mean():.2%} of the view"
+            # the robot covers some of the view: hiding it changes a visible share of the pixels
+            hiding_changes_the_view(b, share=0.003)
     finally:
         proc.terminate()
         try:
