@@ -28,6 +28,7 @@ before removing a contact brings its force smoothly to zero.
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -252,7 +253,38 @@ class PlaneContact(Contact):
 
 class LineContact(Contact):
     """Line contact, Fig. 2(b): 5 constrained DoF. The line of length ``ly`` lies along the
-    frame's y axis; rotation about it is free, so ``My`` is not a contact force."""
+    frame's y axis; rotation about it is free, so ``My`` is not a contact force.
+
+    Its conditions are those of the line's contact wrench cone (Caron, Pham, Nakamura, RSS 2015,
+    whose closed form for a rectangle this is the one-dimensional case of): a wrench a line can
+    give is a sum of Coulomb point forces on the segment, and a point force at an interior point
+    splits exactly into two parallel forces at the end points p_a = (0, −l/2, 0) and
+    p_b = (0, +l/2, 0). With p × f = (y f_z, 0, −y f_x) for p = (0, y, 0):
+
+        F = f_a + f_b,   Mx = (l/2)(f_bz − f_az),   Mz = −(l/2)(f_bx − f_ax),
+
+    so the ends' normal forces (n = −F_z, n_e = −f_ez) and x components are fixed by the wrench,
+
+        n_a = n/2 + Mx/l,   n_b = n/2 − Mx/l,   f_ax = Fx/2 + Mz/l,   f_bx = Fx/2 − Mz/l,
+
+    and only the split of Fy = f_ay + f_by is free. The wrench is realisable iff both end forces
+    can lie in their friction cones. With the 4-sided pyramid (|f_x|, |f_y| ≤ μ_in n_e,
+    μ_in = μ cos(π/4)) the split exists iff |Fy| ≤ μ_in n, which leaves exactly linear rows:
+
+        |Fx + 2Mz/l| ≤ μ_in (n + 2Mx/l),   |Fx − 2Mz/l| ≤ μ_in (n − 2Mx/l),   |Fy| ≤ μ_in n,
+
+    with the normal bounds: 8 rows. The ends' unilateral conditions n_a, n_b ≥ 0 (the CoP on the
+    segment, |Mx| ≤ n l/2) follow from the first four and are not repeated (a repeated row
+    would make the QP's active set at a loaded end linearly dependent). The torsion is bounded
+    by the shear the ends can take, not by a separate μ' n: with the pressure at one end the
+    line carries no torsion beyond what that end's friction gives. For ``pyramid_sides`` N ≠ 4
+    the split is eliminated exactly (Fourier–Motzkin: each upper bound on f_ay from one end's
+    pyramid paired with each lower bound), which gives the exact wrench set of two N-sided
+    pyramids, with up to (N/2 + 1)² + 4 rows.
+
+    :meth:`margins` checks the exact model with circular cones at the ends (see there); the
+    pyramid is inscribed in them, so ``C f ≤ d`` implies every margin ≥ 0.
+    """
 
     rows = _LINE_ROWS
     component_names = ("Fx", "Fy", "Fz", "Mx", "Mz")
@@ -261,6 +293,9 @@ class LineContact(Contact):
     def __init__(self, frame: str, *, ly: float = 0.1, **kwargs):
         if not 0 < ly < math.inf:
             raise ContactConditionError(f"{frame}: line contact needs a finite ly > 0, got {ly}")
+        if kwargs.get("mu_torsion") is not None:
+            raise ContactConditionError(f"{frame}: a line contact's torsion comes from the friction at its end points; "
+                                        "it takes no mu_torsion")
         self.ly = float(ly)
         super().__init__(frame, **kwargs)
 
@@ -268,10 +303,146 @@ class LineContact(Contact):
         return 0.0, self.ly / 2
 
     def _torsion(self):
-        return self.mu_torsion if self.mu_torsion is not None else self.mu * self.ly / 6.0
+        """|Mz| / n the end-point cones allow with the pressure centred and no shear: μ l/2
+        (circular cones; the pyramid's μ_in l/2)."""
+        return self.mu * self.ly / 2.0
+
+    def end_forces(self, f) -> tuple[np.ndarray, np.ndarray]:
+        """(f_a, f_b): the end-point forces [f_x f_y f_z] at y = −l/2 and +l/2 that give the
+        wrench ``f`` [Fx Fy Fz Mx Mz], with Fy split in proportion to the ends' normal forces
+        (one of the splits; only f_ay + f_by = Fy is fixed)."""
+        fx, fy, fz, mx, mz = np.asarray(f, dtype=float).reshape(5)
+        n = -fz
+        na, nb = n / 2 + mx / self.ly, n / 2 - mx / self.ly
+        wa = na / n if n != 0 else 0.5
+        return (np.array([fx / 2 + mz / self.ly, wa * fy, -na]), np.array([fx / 2 - mz / self.ly, (1 - wa) * fy, -nb]))
+
+    def inequalities(self) -> tuple[np.ndarray, np.ndarray]:
+        """``C f ≤ d`` of the end-point pyramids (the class docstring's rows), in [Fx Fy Fz Mx Mz]."""
+        if not self.unilateral:
+            return super().inequalities()
+        fmin, fmax = self.normal_bounds()
+        l = self.ly
+        N = self.pyramid_sides
+        mu_in = self.mu * math.cos(math.pi / N)
+        # each end's quantities as rows over the wrench: x_e, n_e (and Fy for the split)
+        x = {"a": np.array([0.5, 0, 0, 0, 1 / l]), "b": np.array([0.5, 0, 0, 0, -1 / l])}
+        nn = {"a": np.array([0, 0, -0.5, 1 / l, 0]), "b": np.array([0, 0, -0.5, -1 / l, 0])}
+        Fy = np.array([0.0, 1, 0, 0, 0])
+        # face i of end e: cos θ x_e + sin θ s_e − μ_in n_e ≤ 0, s_a = s, s_b = Fy − s; kept as
+        # (g over the wrench, coefficient σ of s)
+        zero, up, low = [], [], []
+        for i in range(N):
+            th = 2 * math.pi * i / N
+            c, sn = math.cos(th), math.sin(th)
+            if abs(sn) < 1e-12:
+                sn = 0.0
+            if abs(c) < 1e-12:
+                c = 0.0
+            for e, g, sig in (("a", c * x["a"] - mu_in * nn["a"], sn), ("b", c * x["b"] + sn * Fy - mu_in * nn["b"], -sn)):
+                (zero if sig == 0 else up if sig > 0 else low).append((g, sig))
+        rows = [g for g, _ in zero]
+        # Fourier–Motzkin: g_u + σ_u s ≤ 0 (σ_u > 0) and g_l + σ_l s ≤ 0 (σ_l < 0) hold for some s
+        # iff −σ_l g_u + σ_u g_l ≤ 0
+        rows += [-sl * gu + su * gl for gu, su in up for gl, sl in low]
+        even = N % 2 == 0  # then the θ = 0 and θ = π rows of each end already give n_e ≥ 0
+        kept: list[np.ndarray] = []
+        for r in rows:
+            scale = np.abs(r[:3]).max()
+            if not scale > 1e-12:
+                scale = np.abs(r).max()
+            r = r / scale
+            if even and not r[0] and not r[1] and not r[4]:  # a bare n_e ≥ 0 row: implied
+                continue
+            if not any(np.allclose(r, k, atol=1e-12) for k in kept):
+                kept.append(r)
+        C = np.vstack([np.array([0, 0, 1.0, 0, 0]), np.array([0, 0, -1.0, 0, 0])] + kept)
+        d = np.concatenate([[-fmin, fmax], np.zeros(len(kept))])
+        return C, d
+
+    def margin_constants(self):
+        """The float formula of :meth:`margins` (``line_end_margins`` with this line's length),
+        for :func:`wbc.result.contact_margins`; None for a bilateral line."""
+        if not self.unilateral or type(self).normal_bounds is not Contact.normal_bounds:
+            return None
+        return functools.partial(line_end_margins, self.ly)
+
+    def margins(self, f) -> dict[str, float]:
+        """Exact conditions of the line with circular cones at its end points (≥ 0 = held).
+
+        ``normal``: n − f_min. ``cop_y``: n l/2 − |Mx| = l · min(n_a, n_b) (both ends pushing).
+        ``friction_a`` / ``friction_b``: μ n_e − |f_ex| at the end y = −l/2 / +l/2. ``friction``:
+        r_a + r_b − |Fy| with r_e = √((μ n_e)² − f_ex²), the most of Fy the two ends' cones can
+        take beside their fixed f_ex (a split f_ay + f_by = Fy with √(f_ex² + f_ey²) ≤ μ n_e
+        exists iff this and the two end margins are ≥ 0). ``friction_use``: the smallest factor
+        on μ at which the wrench is realisable (1: on the cones' boundary; inf when an end pulls).
+        """
+        f = np.asarray(f, dtype=float)
+        if f.shape != (self.dim,):
+            raise DimensionError(f"{self.name}: force must have {self.dim} components {self.component_names}, "
+                                 f"got shape {f.shape}")
+        if not self.unilateral:
+            return super().margins(f)
+        return line_end_margins(self.ly, f.tolist(), self.activation, self.f_min, self.mu)
 
     def __repr__(self):
         return f"LineContact({self.frame!r}, ly={self.ly}, mu={self.mu})"
+
+
+def _line_use(xa: float, xb: float, y: float, na: float, nb: float) -> float:
+    """The smallest u ≥ 0 with |x_e| ≤ u n_e and |y| ≤ √(u²n_a² − x_a²) + √(u²n_b² − x_b²)
+    (n_a, n_b ≥ 0): the end-point cones' friction coefficient the wrench needs. The right side
+    increases with u from u₀ = max |x_e|/n_e, and is ≥ u n − |x_a| − |x_b| − |y| there, so the
+    root lies in [u₀, (|y| + |x_a| + |x_b|)/n]: bisection to the last bits."""
+    n = na + nb
+    if not n > 0:
+        return math.inf
+    xa, xb, y = abs(xa), abs(xb), abs(y)
+    lo = 0.0
+    for x, ne in ((xa, na), (xb, nb)):
+        if x > 0:
+            if not ne > 0:
+                return math.inf
+            lo = max(lo, x / ne)
+
+    def g(u):
+        return math.sqrt(max(u * u * na * na - xa * xa, 0.0)) + math.sqrt(max(u * u * nb * nb - xb * xb, 0.0)) - y
+
+    if g(lo) >= 0:
+        return lo
+    hi = max(lo, (y + xa + xb) / n)
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        if not lo < mid < hi:
+            break
+        if g(mid) >= 0:
+            hi = mid
+        else:
+            lo = mid
+    return hi
+
+
+def line_end_margins(ly: float, f, activation: float, f_min: float, mu: float) -> dict[str, float]:
+    """:meth:`LineContact.margins` on plain floats: ``f`` = [Fx, Fy, Fz, Mx, Mz] (a list),
+    the contact's activation, f_min and μ as read at the step."""
+    fx, fy, fz, mx, mz = f
+    n = -fz
+    na, nb = 0.5 * n + mx / ly, 0.5 * n - mx / ly
+    xa, xb = 0.5 * fx + mz / ly, 0.5 * fx - mz / ly
+    ca, cb = mu * na, mu * nb
+    ra = math.sqrt(max(ca * ca - xa * xa, 0.0)) if ca > 0 else 0.0
+    rb = math.sqrt(max(cb * cb - xb * xb, 0.0)) if cb > 0 else 0.0
+    if activation != 1.0:
+        f_min = min(max(activation, 0.0), 1.0) * f_min  # normal_bounds()[0]
+    use = _line_use(xa, xb, fy, na, nb) / mu if na >= 0 and nb >= 0 else math.inf
+    return {
+        "normal": n - f_min,
+        "friction": ra + rb - abs(fy),
+        "friction_use": use,
+        "cop_y": n * 0.5 * ly - abs(mx),
+        "friction_a": ca - abs(xa),
+        "friction_b": cb - abs(xb),
+    }
 
 
 class PointContact(Contact):

@@ -107,7 +107,7 @@ def _row_groups(contact):
     return C, d, groups
 
 
-@pytest.mark.parametrize("kind", ["plane", "line", "point"])
+@pytest.mark.parametrize("kind", ["plane", "point"])
 @pytest.mark.parametrize("sides", [3, 4, 8])
 def test_inequalities_agree_with_exact_margins(kind, sides):
     """Random forces: the normal, CoP and torsion rows hold exactly when the corresponding
@@ -223,11 +223,12 @@ def test_cop_bounds_from_pressure_distributions():
 
 
 def test_line_contact_cop_along_its_line():
-    """Line along the frame's y axis: |M_x| ≤ n l_y/2 (the CoP on the segment); no M_y."""
+    """Line along the frame's y axis: the CoP margin n l_y/2 − |M_x| (both end points
+    pushing); no M_y, no separate torsion condition (tests/test_line_contact.py has the rest)."""
     c = LineContact("left_sole_link", ly=0.1, mu=0.5)
     f = np.array([0.0, 0.0, -100.0, -100.0 * 0.04, 0.0])  # p_y = −M_x/n = 0.04, inside
     assert c.margins(f)["cop_y"] == pytest.approx(1.0)
-    assert "cop_x" not in c.margins(f)
+    assert "cop_x" not in c.margins(f) and "torsion" not in c.margins(f)
     f[3] = -100.0 * 0.051
     assert c.margins(f)["cop_y"] < 0 and not c.satisfied(f)
 

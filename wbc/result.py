@@ -126,7 +126,12 @@ def contact_margins(c, f: np.ndarray, consts, bounds=None) -> dict:
     conversion and shape check, on Python floats: the same formulas in the same order.
     ``consts``: (half length, half width, torsion coefficient) of the contact
     (``Contact.margin_constants``); ``bounds``: its (activation, f_min, μ) as read earlier
-    (default: as they are now)."""
+    (default: as they are now). ``consts`` may instead be a contact's own float formula,
+    called as ``consts(f as a list, activation, f_min, μ)`` (``LineContact``: its end-point
+    cones)."""
+    if callable(consts):
+        a, f_min, mu = (c.activation, c.f_min, c.mu) if bounds is None else bounds
+        return consts(f.tolist(), a, f_min, mu)
     hx, hy, mt = consts
     names = c.component_names
     if names == _PLANE_COMPONENTS:
