@@ -12,8 +12,11 @@ along the frame's y axis, rotation about it is free), point ``[Fx Fy Fz]``.
 Contact conditions of Fig. 2, with n = -F_z:
     n ≥ f_min > 0 (unilateral; the paper's F_z < 0), n ≤ f_max,
     √(Fx² + Fy²) ≤ μ_s n                           (Coulomb cone),
-    |Mx| ≤ n l_y / 2   (line and plane),  |My| ≤ n l_x / 2  (plane: CoP inside the sole),
-    |Mz| ≤ μ'_s n      (line and plane: torsional friction).
+    |Mx| ≤ n l_y / 2,  |My| ≤ n l_x / 2            (plane: CoP inside the sole),
+    |Mz| ≤ μ'_s n                                  (plane: torsional friction).
+A line is the exact case of its support: the wrenches of Coulomb point forces on the segment,
+i.e. of friction cones at its two end points (:class:`LineContact`), which bound the CoP and the
+torsion together with the shear.
 :meth:`Contact.inequalities` gives them as ``C f ≤ d`` with the cone replaced by an
 inscribed pyramid of ``pyramid_sides`` faces with outward normals at angles 2πi/N (4 by
 default: |Fx|, |Fy| ≤ μ n / √2, vertices on the circle); :meth:`Contact.margins` checks the exact conditions.
@@ -392,33 +395,46 @@ class LineContact(Contact):
 def _line_use(xa: float, xb: float, y: float, na: float, nb: float) -> float:
     """The smallest u ≥ 0 with |x_e| ≤ u n_e and |y| ≤ √(u²n_a² − x_a²) + √(u²n_b² − x_b²)
     (n_a, n_b ≥ 0): the end-point cones' friction coefficient the wrench needs. The right side
-    increases with u from u₀ = max |x_e|/n_e, and is ≥ u n − |x_a| − |x_b| − |y| there, so the
-    root lies in [u₀, (|y| + |x_a| + |x_b|)/n]: bisection to the last bits."""
+    g(u) + |y| is concave and increasing in u from u₀ = max |x_e|/n_e, and ≥ u n − |x_a| − |x_b|
+    there, so the root lies in [u₀, (|y| + |x_a| + |x_b|)/n]: Newton's steps from the right end
+    (a concave increasing g: each step lands at or left of the root, then climbs to it), kept
+    inside the bracket by bisection."""
     n = na + nb
     if not n > 0:
         return math.inf
     xa, xb, y = abs(xa), abs(xb), abs(y)
     lo = 0.0
-    for x, ne in ((xa, na), (xb, nb)):
-        if x > 0:
-            if not ne > 0:
-                return math.inf
-            lo = max(lo, x / ne)
-
-    def g(u):
-        return math.sqrt(max(u * u * na * na - xa * xa, 0.0)) + math.sqrt(max(u * u * nb * nb - xb * xb, 0.0)) - y
-
-    if g(lo) >= 0:
+    if xa > 0:
+        if not na > 0:
+            return math.inf
+        lo = xa / na
+    if xb > 0:
+        if not nb > 0:
+            return math.inf
+        lo = max(lo, xb / nb)
+    na2, nb2, xa2, xb2 = na * na, nb * nb, xa * xa, xb * xb
+    A = math.sqrt(max(lo * lo * na2 - xa2, 0.0))
+    B = math.sqrt(max(lo * lo * nb2 - xb2, 0.0))
+    if A + B >= y:
         return lo
     hi = max(lo, (y + xa + xb) / n)
-    for _ in range(200):
-        mid = 0.5 * (lo + hi)
-        if not lo < mid < hi:
-            break
-        if g(mid) >= 0:
-            hi = mid
+    u = hi
+    tol = 1e-14 * (hi + 1e-300)
+    for _ in range(100):
+        A = math.sqrt(max(u * u * na2 - xa2, 0.0))
+        B = math.sqrt(max(u * u * nb2 - xb2, 0.0))
+        g = A + B - y
+        if g >= 0:
+            hi = u
         else:
-            lo = mid
+            lo = u
+        if hi - lo <= tol or g == 0:
+            break
+        dg = (u * na2 / A if A > 0 else math.inf) + (u * nb2 / B if B > 0 else math.inf)
+        step = u - g / dg
+        if abs(step - u) <= tol:  # converged from the left (g < 0 by round-off only)
+            return step
+        u = step if lo < step < hi else 0.5 * (lo + hi)
     return hi
 
 

@@ -204,7 +204,7 @@ def test_line_contact_margins_are_reported(one_rung):
         entry = m["rung_foot_contacts"][name]
         assert entry["kind"] == "line"
         pred = entry["min_margins_pred"]
-        for key in ("normal", "friction", "cop_y", "torsion"):
+        for key in ("normal", "friction", "cop_y", "friction_a", "friction_b"):  # the line's end-point cones
             assert key in pred and key in entry["min_margins_meas"]
             assert pred[key] > -1e-3, (name, key, pred[key])  # the QP keeps the exact conditions
         assert pred["max_friction_use"] < 1.0

@@ -233,8 +233,7 @@ def rung_foot_metrics(beh, log, side: str) -> dict:
     c = beh.rung_contacts[side]
     name = f"{side}_rung_foot"
     act = log[f"{name}/active"] & (log[f"{name}/activation"] >= 0.999) & (t >= SETTLE_S)
-    entry = {"kind": c.kind, "frame": c.frame, "mu": c.mu, "ly": getattr(c, "ly", None),
-             "mu_torsion": c._torsion(), "steps": int(np.sum(act))}
+    entry = {"kind": c.kind, "frame": c.frame, "mu": c.mu, "ly": getattr(c, "ly", None), "steps": int(np.sum(act))}
     for kind in ("pred", "meas"):
         W = log[f"{name}/f_{kind}"][act]
         rows = [c.margins(w[list(c.rows)]) for w in W]
@@ -260,21 +259,27 @@ def rung_foot_metrics(beh, log, side: str) -> dict:
 
 def _line_against_plant(beh, c, W, side: str) -> dict:
     """The measured wrenches ``W`` of a line contact against the PLANT's own limits (not the
-    controller's conservative model): the CoP along the rung within the sole's half width, the
-    torsion within what the rung's Coulomb friction (μ_plant) can give over that half width."""
+    controller's conservative model): the CoP along the rung within the sole's half width, and
+    the friction the wrench needs at the end points of the sole's width on the rung
+    (``contacts.base.line_end_margins`` with the sole's width and the rung's μ: its
+    ``friction_use`` ≥ 1 means no pressure distribution on that line holds the wrench without
+    sliding), beside the same use on the controller's line and μ."""
+    from contacts.base import line_end_margins
+
     n = np.maximum(-W[:, 2], 1e-9)
-    half_sole = 0.5 * beh.robot.foot_geometry[beh.robot.feet[side]].ly
+    sole = beh.robot.foot_geometry[beh.robot.feet[side]].ly
     cop = np.abs(W[:, 3]) / n
-    arm = np.abs(W[:, 5]) / (beh.rung_friction * n)
+    rows = [list(w[list(c.rows)]) for w in W]
+    use_plant = np.array([line_end_margins(sole, r, 1.0, 0.0, beh.rung_friction)["friction_use"] for r in rows])
+    use_model = np.array([line_end_margins(c.ly, r, 1.0, 0.0, c.mu)["friction_use"] for r in rows])
     return {
-        "model_half_line_m": c.ly / 2, "sole_half_width_m": half_sole,
+        "model_half_line_m": c.ly / 2, "sole_half_width_m": sole / 2,
         "cop_along_rung_p99_m": float(np.percentile(cop, 99)), "cop_along_rung_max_m": float(np.max(cop)),
-        "model_torsion_arm_m": c._torsion() / c.mu,
-        "torsion_arm_p99_m": float(np.percentile(arm, 99)), "torsion_arm_max_m": float(np.max(arm)),
         "fraction_cop_outside_model": float(np.mean(cop > c.ly / 2)),
-        "fraction_cop_outside_sole": float(np.mean(cop > half_sole)),
-        "fraction_torsion_outside_model": float(np.mean(np.abs(W[:, 5]) > c._torsion() * n)),
-        "fraction_torsion_outside_sole": float(np.mean(arm > half_sole)),
+        "fraction_cop_outside_sole": float(np.mean(cop > sole / 2)),
+        "end_friction_use_plant_p99": float(np.percentile(np.minimum(use_plant, 1e3), 99)),
+        "fraction_end_friction_use_plant_over_1": float(np.mean(use_plant > 1.0)),
+        "fraction_outside_model": float(np.mean(use_model > 1.0)),
     }
 
 
