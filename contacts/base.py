@@ -403,6 +403,13 @@ def _line_use(xa: float, xb: float, y: float, na: float, nb: float) -> float:
     if not n > 0:
         return math.inf
     xa, xb, y = abs(xa), abs(xb), abs(y)
+    # an end unloaded to round-off (a QP's answer on its bound): its normal and x forces are
+    # zero, not a ratio of two round-off errors
+    eps = 1e-9 * n
+    if na < eps and xa < eps:
+        na = xa = 0.0
+    if nb < eps and xb < eps:
+        nb = xb = 0.0
     lo = 0.0
     if xa > 0:
         if not na > 0:
@@ -450,7 +457,8 @@ def line_end_margins(ly: float, f, activation: float, f_min: float, mu: float) -
     rb = math.sqrt(max(cb * cb - xb * xb, 0.0)) if cb > 0 else 0.0
     if activation != 1.0:
         f_min = min(max(activation, 0.0), 1.0) * f_min  # normal_bounds()[0]
-    use = _line_use(xa, xb, fy, na, nb) / mu if na >= 0 and nb >= 0 else math.inf
+    tol = -1e-9 * abs(n)
+    use = _line_use(xa, xb, fy, na, nb) / mu if na >= tol and nb >= tol else math.inf
     return {
         "normal": n - f_min,
         "friction": ra + rb - abs(fy),

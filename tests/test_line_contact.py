@@ -205,3 +205,15 @@ def test_controllers_with_a_line_contact(talos):
         assert line.satisfied(f, tol=1e-6)
         assert _lp_realisable(f, 0.1, 0.5, 4, 0.0, 1e9)
         assert res.status.contact_margins["left_line"] == pytest.approx(line.margins(f))
+
+
+def test_friction_use_on_the_cop_bound_is_finite():
+    """A wrench with the pressure at one end to round-off (what a QP returns on that bound):
+    the unloaded end carries nothing, and the use is the loaded end's alone, ‖f_b‖/(μ n)."""
+    c = LineContact("left_sole_link", ly=L, mu=MU)
+    n, fx, fy = 470.0, 190.0, -36.0
+    w = np.array([fx, fy, -n, -n * L / 2 * (1 + 1e-15), -fx * L / 2])  # all of it at y = +l/2 (end b)
+    m = c.margins(w)
+    assert m["friction_use"] == pytest.approx(math.hypot(fx, fy) / (MU * n), rel=1e-9)
+    w[3] = -n * L / 2 * 1.01  # beyond the end: refused
+    assert c.margins(w)["friction_use"] == math.inf and c.margins(w)["cop_y"] < 0
