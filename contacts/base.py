@@ -437,7 +437,9 @@ def _line_use(xa: float, xb: float, y: float, na: float, nb: float) -> float:
             lo = u
         if hi - lo <= tol or g == 0:
             break
-        dg = (u * na2 / A if A > 0 else math.inf) + (u * nb2 / B if B > 0 else math.inf)
+        # dA/du = u n_a²/A: infinite where A starts (u = |x_a|/n_a), 0 for an unloaded end
+        dg = (u * na2 / A if A > 0 else math.inf if na > 0 else 0.0) + \
+            (u * nb2 / B if B > 0 else math.inf if nb > 0 else 0.0)
         step = u - g / dg
         if abs(step - u) <= tol:  # converged from the left (g < 0 by round-off only)
             return step
