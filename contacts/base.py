@@ -18,8 +18,9 @@ A line is the exact case of its support: the wrenches of Coulomb point forces on
 i.e. of friction cones at its two end points (:class:`LineContact`), which bound the CoP and the
 torsion together with the shear.
 :meth:`Contact.inequalities` gives them as ``C f ≤ d`` with the cone replaced by an
-inscribed pyramid of ``pyramid_sides`` faces with outward normals at angles 2πi/N (4 by
-default: |Fx|, |Fy| ≤ μ n / √2, vertices on the circle); :meth:`Contact.margins` checks the exact conditions.
+inscribed pyramid of ``pyramid_sides`` faces with outward normals at angles 2πi/N +
+``pyramid_phase`` (4 by default, phase 0: |Fx|, |Fy| ≤ μ n / √2, vertices on the circle; phase
+π/4: |Fx| + |Fy| ≤ μ n, the full μ along the frame's axes); :meth:`Contact.margins` checks the exact conditions.
 
 Bilateral contacts (``unilateral=False``, e.g. a hand gripping a ladder rung) drop the
 normal-sign and friction conditions and bound every component by ``grip_force`` /
@@ -60,6 +61,7 @@ class Contact:
         f_min: float = 1.0,
         f_max: float = 5000.0,
         pyramid_sides: int = 4,
+        pyramid_phase: float = 0.0,
         unilateral: bool = True,
         grip_force: float = 800.0,
         grip_moment: float = 80.0,
@@ -84,7 +86,10 @@ class Contact:
         self.mu_torsion = float(mu_torsion) if mu_torsion is not None else None
         self.f_min = float(f_min)
         self.f_max = float(f_max)
+        if not math.isfinite(pyramid_phase):
+            raise ContactConditionError(f"{frame}: pyramid_phase must be a finite angle [rad], got {pyramid_phase}")
         self.pyramid_sides = int(pyramid_sides)
+        self.pyramid_phase = float(pyramid_phase)
         self.unilateral = bool(unilateral)
         self.grip_force = float(grip_force)
         self.grip_moment = float(grip_moment)
@@ -162,7 +167,7 @@ class Contact:
         n = self.pyramid_sides
         mu_in = self.mu * math.cos(math.pi / n)
         for i in range(n):
-            th = 2 * math.pi * i / n
+            th = 2 * math.pi * i / n + self.pyramid_phase
             rows.append(row(Fx=math.cos(th), Fy=math.sin(th), Fz=mu_in))
             rhs.append(0.0)
         hx, hy = self._half_sizes()
@@ -336,7 +341,7 @@ class LineContact(Contact):
         # (g over the wrench, coefficient σ of s)
         zero, up, low = [], [], []
         for i in range(N):
-            th = 2 * math.pi * i / N
+            th = 2 * math.pi * i / N + self.pyramid_phase
             c, sn = math.cos(th), math.sin(th)
             if abs(sn) < 1e-12:
                 sn = 0.0
@@ -348,7 +353,10 @@ class LineContact(Contact):
         # Fourier–Motzkin: g_u + σ_u s ≤ 0 (σ_u > 0) and g_l + σ_l s ≤ 0 (σ_l < 0) hold for some s
         # iff −σ_l g_u + σ_u g_l ≤ 0
         rows += [-sl * gu + su * gl for gu, su in up for gl, sl in low]
-        even = N % 2 == 0  # then the θ = 0 and θ = π rows of each end already give n_e ≥ 0
+        # N even with faces symmetric about the x axis (phase a multiple of π/N): each end's rows
+        # in x alone (from opposite or mirrored faces) already give n_e ≥ 0
+        k = self.pyramid_phase * N / math.pi
+        even = N % 2 == 0 and abs(k - round(k)) < 1e-9
         kept: list[np.ndarray] = []
         for r in rows:
             scale = np.abs(r[:3]).max()

@@ -23,7 +23,7 @@ from wbc.result import contact_margins  # noqa: E402
 L, MU = 0.078, 0.6
 
 
-def _lp_realisable(w, l, mu, sides, f_min, f_max):
+def _lp_realisable(w, l, mu, sides, f_min, f_max, phase=0.0):
     """Two point forces f_a at (0, −l/2, 0) and f_b at (0, +l/2, 0), each inside its inscribed
     N-sided pyramid (faces at 2πi/N, μ cos(π/N)), giving the wrench w = [Fx Fy Fz Mx Mz] about
     the origin, with f_min ≤ n ≤ f_max: feasible? (moments from p × f written out here.)"""
@@ -39,7 +39,7 @@ def _lp_realisable(w, l, mu, sides, f_min, f_max):
     A_ub, b_ub = [], []
     for off in (0, 3):
         for i in range(sides):
-            th = 2 * math.pi * i / sides
+            th = 2 * math.pi * i / sides + phase
             r = np.zeros(6)
             r[off:off + 3] = [math.cos(th), math.sin(th), mu_in]  # f_z = −n_e
             A_ub.append(r)
@@ -62,14 +62,14 @@ def _random_wrench(rng, scale=1.0):
     return w
 
 
-@pytest.mark.parametrize("sides", [4, 3, 6, 8])
-def test_rows_agree_with_end_point_lp(sides):
+@pytest.mark.parametrize("sides,phase", [(4, 0.0), (3, 0.0), (6, 0.0), (8, 0.0), (4, math.pi / 4), (4, 0.3), (5, 0.2)])
+def test_rows_agree_with_end_point_lp(sides, phase):
     """For random wrenches, C f ≤ d ⇔ the LP finds two end-point forces in their pyramids
     (wrenches within 1e-7 of a bound skipped: there the LP's own tolerance decides); both
     outcomes occur often."""
-    c = LineContact("left_sole_link", ly=L, mu=MU, pyramid_sides=sides, f_min=10.0, f_max=500.0)
+    c = LineContact("left_sole_link", ly=L, mu=MU, pyramid_sides=sides, pyramid_phase=phase, f_min=10.0, f_max=500.0)
     C, d = c.inequalities()
-    if sides == 4:
+    if (sides, phase) == (4, 0.0):
         assert C.shape == (8, 5)  # 2 normal + 4 (x at the ends) + 2 (Fy), no auxiliary variable
     rng = np.random.default_rng(160 + sides)
     counts = {True: 0, False: 0}
@@ -78,7 +78,7 @@ def test_rows_agree_with_end_point_lp(sides):
         slack = d - C @ w
         if np.min(np.abs(slack)) < 1e-7 * np.abs(w).max():
             continue
-        lp = _lp_realisable(w, L, MU, sides, c.f_min, c.f_max)
+        lp = _lp_realisable(w, L, MU, sides, c.f_min, c.f_max, phase)
         assert bool(np.all(slack >= 0)) == lp, (w, slack)
         counts[lp] += 1
     assert min(counts.values()) > 100, counts
@@ -217,3 +217,20 @@ def test_friction_use_on_the_cop_bound_is_finite():
     assert m["friction_use"] == pytest.approx(math.hypot(fx, fy) / (MU * n), rel=1e-9)
     w[3] = -n * L / 2 * 1.01  # beyond the end: refused
     assert c.margins(w)["friction_use"] == math.inf and c.margins(w)["cop_y"] < 0
+
+
+def test_pyramid_phase_puts_the_vertices_on_the_axes():
+    """``pyramid_phase`` = π/4 with 4 sides: |Fx| + |Fy| ≤ μ n, the full μ along x and y (on
+    the circular cone there), μ/√2 per axis on the diagonal; a non-finite phase is refused."""
+    from contacts import PointContact
+
+    c = PointContact("gripper_left_base_link", mu=MU, pyramid_phase=math.pi / 4)
+    C, d = c.inequalities()
+    n = 300.0
+    for f in ([MU * n, 0, -n], [0, -MU * n, -n], [MU * n / 2, MU * n / 2, -n]):
+        f = np.array(f)
+        assert np.max(C[2:] @ f - d[2:]) == pytest.approx(0.0, abs=1e-9)  # on a face or an edge
+    assert c.margins(np.array([MU * n, 0, -n]))["friction"] == pytest.approx(0.0, abs=1e-9)
+    assert np.any(C @ np.array([MU * n * 1.001, 0, -n]) > d)
+    with pytest.raises(ContactConditionError, match="pyramid_phase"):
+        PointContact("gripper_left_base_link", pyramid_phase=math.nan)
