@@ -292,27 +292,41 @@ class LineContact(Contact):
 
     :meth:`margins` checks the exact model with circular cones at the ends (see there); the
     pyramid is inscribed in them, so ``C f ≤ d`` implies every margin ≥ 0.
+
+    ``conditions="separate"``: instead, Fig. 2's CoP and torsion bounds taken apart from the
+    pyramid, |Mx| ≤ n l/2 and |Mz| ≤ μ' n (μ' = ``mu_torsion`` or μ l/6), the generic
+    :class:`Contact` rows and margins (``torsion`` among them). They admit wrenches no line
+    gives (torsion with the pressure at one end); kept to compare with.
     """
+
+    CONDITIONS = ("end_points", "separate")
 
     rows = _LINE_ROWS
     component_names = ("Fx", "Fy", "Fz", "Mx", "Mz")
     kind = "line"
 
-    def __init__(self, frame: str, *, ly: float = 0.1, **kwargs):
+    def __init__(self, frame: str, *, ly: float = 0.1, conditions: str = "end_points", **kwargs):
         if not 0 < ly < math.inf:
             raise ContactConditionError(f"{frame}: line contact needs a finite ly > 0, got {ly}")
-        if kwargs.get("mu_torsion") is not None:
+        if conditions not in self.CONDITIONS:
+            raise ContactConditionError(f"{frame}: line contact conditions must be one of {self.CONDITIONS}, "
+                                        f"got {conditions!r}")
+        if conditions == "end_points" and kwargs.get("mu_torsion") is not None:
             raise ContactConditionError(f"{frame}: a line contact's torsion comes from the friction at its end points; "
-                                        "it takes no mu_torsion")
+                                        "it takes no mu_torsion (conditions='separate' does)")
         self.ly = float(ly)
+        self.conditions = conditions
         super().__init__(frame, **kwargs)
 
     def _half_sizes(self):
         return 0.0, self.ly / 2
 
     def _torsion(self):
-        """|Mz| / n the end-point cones allow with the pressure centred and no shear: μ l/2
-        (circular cones; the pyramid's μ_in l/2)."""
+        """μ': with ``conditions="separate"`` the torsion bound's coefficient (``mu_torsion`` or
+        μ l/6); with the end-point cones, |Mz| / n they allow with the pressure centred and no
+        shear, μ l/2 (circular cones; the pyramid's μ_in l/2)."""
+        if self.conditions == "separate":
+            return self.mu_torsion if self.mu_torsion is not None else self.mu * self.ly / 6.0
         return self.mu * self.ly / 2.0
 
     def end_forces(self, f) -> tuple[np.ndarray, np.ndarray]:
@@ -327,7 +341,7 @@ class LineContact(Contact):
 
     def inequalities(self) -> tuple[np.ndarray, np.ndarray]:
         """``C f ≤ d`` of the end-point pyramids (the class docstring's rows), in [Fx Fy Fz Mx Mz]."""
-        if not self.unilateral:
+        if not self.unilateral or self.conditions == "separate":
             return super().inequalities()
         fmin, fmax = self.normal_bounds()
         l = self.ly
@@ -376,6 +390,8 @@ class LineContact(Contact):
         for :func:`wbc.result.contact_margins`; None for a bilateral line."""
         if not self.unilateral or type(self).normal_bounds is not Contact.normal_bounds:
             return None
+        if self.conditions == "separate":
+            return 0.0, self.ly / 2, self._torsion()
         return functools.partial(line_end_margins, self.ly)
 
     def margins(self, f) -> dict[str, float]:
@@ -392,12 +408,13 @@ class LineContact(Contact):
         if f.shape != (self.dim,):
             raise DimensionError(f"{self.name}: force must have {self.dim} components {self.component_names}, "
                                  f"got shape {f.shape}")
-        if not self.unilateral:
+        if not self.unilateral or self.conditions == "separate":
             return super().margins(f)
         return line_end_margins(self.ly, f.tolist(), self.activation, self.f_min, self.mu)
 
     def __repr__(self):
-        return f"LineContact({self.frame!r}, ly={self.ly}, mu={self.mu})"
+        extra = "" if self.conditions == "end_points" else f", conditions={self.conditions!r}"
+        return f"LineContact({self.frame!r}, ly={self.ly}, mu={self.mu}{extra})"
 
 
 def _line_use(xa: float, xb: float, y: float, na: float, nb: float) -> float:

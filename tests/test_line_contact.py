@@ -234,3 +234,20 @@ def test_pyramid_phase_puts_the_vertices_on_the_axes():
     assert np.any(C @ np.array([MU * n * 1.001, 0, -n]) > d)
     with pytest.raises(ContactConditionError, match="pyramid_phase"):
         PointContact("gripper_left_base_link", pyramid_phase=math.nan)
+
+
+def test_separate_conditions_are_fig2s_bounds():
+    """``conditions="separate"``: the pyramid, |Mx| ≤ n l/2 and |Mz| ≤ μ l/6 · n as separate
+    rows (the regression wrench above passes them), the generic margins with ``torsion``, the
+    float path equal to them; an unknown name is refused."""
+    c = LineContact("left_sole_link", ly=L, mu=MU, conditions="separate")
+    C, d = c.inequalities()
+    n = 400.0
+    w = np.array([133.0, 0.0, -n, n * L / 2, -3.0])
+    assert np.all(C @ w <= d + 1e-9) and c.satisfied(w)
+    m = c.margins(w)
+    assert m["torsion"] == pytest.approx(MU * L / 6 * n - 3.0)
+    assert contact_margins(c, w, c.margin_constants()) == pytest.approx(m)
+    assert LineContact("left_sole_link", conditions="separate", mu_torsion=0.01)._torsion() == 0.01
+    with pytest.raises(ContactConditionError, match="conditions"):
+        LineContact("left_sole_link", conditions="cwc")
