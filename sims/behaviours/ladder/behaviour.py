@@ -175,9 +175,14 @@ class Ladder(ClimbRecording, Behaviour):
         self.ground_contacts = {s: foot_contact(robot, s, mu=0.7, f_min=f_min, f_max=f_max, name=f"{s}_sole") for s in SIDES}
         ly = {s: robot.foot_geometry[robot.feet[s]].ly for s in SIDES}
         if rung_shape == "round":
-            # the line under the sole, shortened: the rung's collision segments give a few points
+            # the line under the sole, shortened: the rung's collision segments give a few points.
+            # Its ends' friction pyramids have their vertices on the foot's axes (pyramid_phase
+            # π/4): the feet push along themselves (the lean on the hands) and, against each
+            # other, along the rung (the yaw couple of one hand's pull), where the full μ holds;
+            # faces on the axes would keep 1/√2 of it there.
             self.rung_contacts = {s: LineContact(self.foot_frames[s], ly=p["line_fraction"] * ly[s], mu=mu, f_min=f_min,
-                                                 f_max=f_max, name=f"{s}_rung_foot").bind(robot) for s in SIDES}
+                                                 f_max=f_max, pyramid_phase=math.pi / 4, name=f"{s}_rung_foot").bind(robot)
+                                  for s in SIDES}
         else:
             self.rung_contacts = {s: PlaneContact(self.foot_frames[s], lx=1.6 * self.ladder.rung_radius, ly=0.85 * ly[s], mu=mu,
                                                   f_min=f_min, f_max=f_max, name=f"{s}_rung_foot").bind(robot) for s in SIDES}
