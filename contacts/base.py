@@ -285,10 +285,11 @@ class LineContact(Contact):
     segment, |Mx| ≤ n l/2) follow from the first four and are not repeated (a repeated row
     would make the QP's active set at a loaded end linearly dependent). The torsion is bounded
     by the shear the ends can take, not by a separate μ' n: with the pressure at one end the
-    line carries no torsion beyond what that end's friction gives. For ``pyramid_sides`` N ≠ 4
-    the split is eliminated exactly (Fourier–Motzkin: each upper bound on f_ay from one end's
-    pyramid paired with each lower bound), which gives the exact wrench set of two N-sided
-    pyramids, with up to (N/2 + 1)² + 4 rows.
+    line carries no torsion beyond what that end's friction gives. For other ``pyramid_sides`` N
+    or a ``pyramid_phase`` the split is eliminated exactly (Fourier–Motzkin: each upper bound on
+    f_ay from one end's pyramid paired with each lower bound), which gives the exact wrench set
+    of two N-sided pyramids in O(N²) rows (4 sides at phase π/4, |f_x| + |f_y| ≤ μ n_e: 14 rows
+    and the normal bounds; 8 sides: 32).
 
     :meth:`margins` checks the exact model with circular cones at the ends (see there); the
     pyramid is inscribed in them, so ``C f ≤ d`` implies every margin ≥ 0.
@@ -328,16 +329,6 @@ class LineContact(Contact):
         if self.conditions == "separate":
             return self.mu_torsion if self.mu_torsion is not None else self.mu * self.ly / 6.0
         return self.mu * self.ly / 2.0
-
-    def end_forces(self, f) -> tuple[np.ndarray, np.ndarray]:
-        """(f_a, f_b): the end-point forces [f_x f_y f_z] at y = −l/2 and +l/2 that give the
-        wrench ``f`` [Fx Fy Fz Mx Mz], with Fy split in proportion to the ends' normal forces
-        (one of the splits; only f_ay + f_by = Fy is fixed)."""
-        fx, fy, fz, mx, mz = np.asarray(f, dtype=float).reshape(5)
-        n = -fz
-        na, nb = n / 2 + mx / self.ly, n / 2 - mx / self.ly
-        wa = na / n if n != 0 else 0.5
-        return (np.array([fx / 2 + mz / self.ly, wa * fy, -na]), np.array([fx / 2 - mz / self.ly, (1 - wa) * fy, -nb]))
 
     def inequalities(self) -> tuple[np.ndarray, np.ndarray]:
         """``C f ≤ d`` of the end-point pyramids (the class docstring's rows), in [Fx Fy Fz Mx Mz]."""
