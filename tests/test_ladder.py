@@ -161,8 +161,11 @@ def test_feet_stay_on_their_rungs(one_rung):
         entry = m["rung_foot_contacts"][f"{side}_rung_foot"]
         meas = entry["p1_margins_meas"]
         assert meas["normal"] > 0.0, (side, meas)  # n > f_min 99 % of the time
-        # margins use the controller's μ (0.6); the rung's is the plant's (0.8): no sliding
-        assert meas["friction_use_p99"] * entry["mu"] / m["ladder"]["friction"] < 1.0, (side, meas)
+        # no sliding: the measured wrench within the plant's own line (the sole's width) and μ
+        # (0.8), the end-point cones of contacts.base.line_end_margins, 99 % of the time (the
+        # controller's line is shorter: the plant's CoP leaves it on a few per cent of the steps)
+        plant = entry["measured_vs_plant"]
+        assert plant["end_friction_use_plant_p99"] < 1.0, (side, plant)
 
 
 def test_grip_forces_within_their_bounds(one_rung):
