@@ -210,7 +210,8 @@ def test_line_contact_margins_are_reported(one_rung):
         for key in ("normal", "friction", "cop_y", "friction_a", "friction_b"):  # the line's end-point cones
             assert key in pred and key in entry["min_margins_meas"]
             assert pred[key] > -1e-3, (name, key, pred[key])  # the QP keeps the exact conditions
-        assert pred["max_friction_use"] < 1.0
+        # the pyramids' vertices lie on the cones (on the foot's axes): the QP may use the whole μ
+        assert pred["max_friction_use"] <= 1.0 + 1e-6
         assert "p1_margins_meas" in entry and "max_abs_My_meas_nm" in entry
     assert m["incline_deg"] == 90.0
 
