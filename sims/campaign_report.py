@@ -67,31 +67,58 @@ def table_markdown(data, table: dict) -> str:
     return "\n".join(lines)
 
 
+def _drawn_push(run) -> dict | None:
+    """The run's one random push as the plant drew it (``--random-pushes 1:IMAX``), or None."""
+    p = (run.get("metrics") or {}).get("perturbations") or {}
+    drawn = p.get("random_pushes_drawn") or []
+    return drawn[0] if len(drawn) == 1 else None
+
+
+def _push_points(data):
+    """(runs, direction °, impulse N·s, impulse range) of the campaign's pushes: the sampled
+    ``push-direction`` × ``push-impulse`` or, when the runs' pushes are drawn inside each run
+    (one ``--random-pushes`` push per run), the drawn ones; None when neither varies."""
+    done = _done(data)
+    if "push-direction" in _varied(data):
+        runs = [r for r in done if "push-impulse" in r["params"] and "push-direction" in r["params"]]
+        if runs:
+            lo, hi = data["spec"]["sample"]["push-impulse"]
+            return (runs, [r["params"]["push-direction"] for r in runs], [r["params"]["push-impulse"] for r in runs],
+                    (lo, hi))
+    runs = [r for r in done if _drawn_push(r) is not None]
+    if len(runs) < 2:
+        return None
+    hi = max(r["metrics"]["perturbations"]["random_pushes"]["impulse_max"] for r in runs)
+    return (runs, [_drawn_push(r)["direction_deg"] for r in runs], [_drawn_push(r)["impulse_ns"] for r in runs],
+            (0.0, float(hi)))
+
+
 def push_map(data) -> dict | None:
     """Per direction sector: the largest impulse survived and the smallest that failed."""
-    runs = [r for r in _done(data) if "push-impulse" in r["params"]]
-    if not runs or "push-direction" not in _varied(data):
+    pts = _push_points(data)
+    if pts is None:
         return None
+    runs, dirs, imps, _ = pts
     width = 360.0 / SECTORS
     sectors = []
     for s in range(SECTORS):
         a, b = s * width, (s + 1) * width
-        inside = [r for r in runs if a <= r["params"]["push-direction"] % 360.0 < b]
-        ok = [r["params"]["push-impulse"] for r in inside if r["success"]]
-        bad = [r["params"]["push-impulse"] for r in inside if not r["success"]]
+        inside = [(r, i) for r, d, i in zip(runs, dirs, imps) if a <= d % 360.0 < b]
+        ok = [i for r, i in inside if r["success"]]
+        bad = [i for r, i in inside if not r["success"]]
         sectors.append({"direction_deg": [a, b], "runs": len(inside), "largest_survived_ns": max(ok, default=None),
                         "smallest_failed_ns": min(bad, default=None)})
     return {"sectors": sectors}
 
 
 def plot_push_map(data, path: Path) -> bool:
-    runs = [r for r in _done(data) if "push-impulse" in r["params"] and "push-direction" in r["params"]]
-    if not runs or "push-direction" not in _varied(data):
+    pts = _push_points(data)
+    if pts is None:
         return False
-    th = np.radians([r["params"]["push-direction"] for r in runs])
-    imp = np.array([r["params"]["push-impulse"] for r in runs])
+    runs, dirs, imps, (lo, hi) = pts
+    th = np.radians(dirs)
+    imp = np.array(imps, dtype=float)
     ok = np.array([r["success"] for r in runs], dtype=bool)
-    lo, hi = data["spec"]["sample"]["push-impulse"]
     fig = plt.figure(figsize=(6.4, 5.6))
     ax = fig.add_subplot(projection="polar")
     te = np.linspace(0, 2 * np.pi, SECTORS + 1)
