@@ -164,3 +164,24 @@ def test_the_landing_does_not_bounce(run):
         unloaded = _normal(log, side)[k_on + 5 :] < AIRBORNE_N
         assert unloaded.sum() <= 5, f"{side} sole left the ground again after landing"
     assert m["landing_rebounds"] <= 1
+
+
+def test_a_jump_read_through_sensor_noise_counts_as_landed(tmp_path):
+    """With ``--state-noise real`` the log keeps the noisy state the controller read: a 1 ms
+    difference of its CoM height exceeds 5 cm/s at rest, so ``landed`` judges stillness by the
+    least-squares speed and the spread over the last 0.1 s, and the run's soles, loaded at full
+    activation, count as landed."""
+    # a run of the jump campaign (docs/robustness.md) that the 1 ms difference judged not landed
+    code = main(["jump", "--robot", "talos", "--height", "0.05", "--state-noise", "real", "--seed", "432399589",
+                 "--mass-scale=1.0124531325560857", "--friction=0.5750311316526681",
+                 "--torque-noise=0.8652615816095743", "--latency=1.3385945971490405",
+                 "--no-baseline", "--no-replay-timing", "--out", str(tmp_path), "--quiet"])
+    assert code == 0
+    m = json.loads((tmp_path / "metrics.json").read_text())
+    with np.load(tmp_path / "log.npz") as z:
+        t, zc = z["t"], z["com"][:, 2]
+    end = slice(len(t) - 100, len(t))
+    assert np.abs(np.gradient(zc[end], t[end])).max() > 0.05, "the noise no longer fools a 1 ms difference"
+    assert abs(np.polyfit(t[end] - t[end][0], zc[end], 1)[0]) < 0.05
+    assert not m["fell"] and m["flight_time_s"] >= 0.1
+    assert m["landed"]

@@ -17,7 +17,8 @@ def jump_metrics(beh, log, *, fell: bool) -> dict:
     soles under 1 N), ``flight_time_no_contact_points_s`` (longest interval with no contact
     point at all on either foot), ``apex_height_m`` (CoM apex above the standing CoM height),
     ``foot_clearance_m`` (lowest sole's highest lift), ``landed`` (both soles loaded with full
-    activation, CoM still and within 2 cm of its standing height over the last 0.1 s),
+    activation, CoM still (least-squares vertical speed < 5 cm/s, height spread < 1 cm) and
+    within 2 cm of its standing height over the last 0.1 s),
     ``max_foot_slip_m`` (horizontal, from 20 ms after the last touch-down to the end),
     ``landing_peak_force_n``, ``landing_rebounds`` (a sole unloaded again after its
     touch-down), ``max_base_tilt_deg``, ``max_torque_ratio`` (|τ|/τ_max, with the joint and
@@ -83,11 +84,15 @@ def _landing_metrics(beh, log, dt, z_stand, fell) -> dict:
             for side in SIDES:
                 p = log[f"{side}_foot/pos"][j:, :2]
                 slip = max(slip, float(np.max(np.linalg.norm(p - p[0], axis=1))))
-        vcom = np.gradient(com[:, 2], dt) if len(t) > 2 else np.zeros(len(t))
         end = slice(max(0, len(t) - 100), len(t))
+        # still: the least-squares vertical CoM speed over the window and its height's spread;
+        # a 1 ms finite difference of a state read with sensor noise (--state-noise) is noise
+        tz, zz = t[end], com[end, 2]
+        slope = float(np.polyfit(tz - tz[0], zz, 1)[0]) if len(tz) > 2 else 0.0
+        still = abs(slope) < 0.05 and float(np.ptp(zz)) < 0.01 if len(zz) else True
         loaded = all(np.all(-log[f"{s}_foot/f_meas"][end, 2] > LOADED_N) for s in SIDES)
         active = all(np.all(log[f"{s}_foot/activation"][end] >= 0.999) for s in SIDES)
-        landed = bool(not fell and loaded and active and np.all(np.abs(vcom[end]) < 0.05)
+        landed = bool(not fell and loaded and active and still
                       and abs(com[-1, 2] - z_stand) < 0.02)
     # the landing: peak measured force and rebounds (a sole unloaded again after its touch-down)
     peak, rebounds, rebound_s = None, 0, 0.0
