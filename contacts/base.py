@@ -40,6 +40,8 @@ import numpy as np
 from wbc.exceptions import ContactConditionError, DimensionError
 from wbc.formulation import stack_inequalities  # noqa: F401  (re-exported: generic over contacts)
 
+from .plane_corners import corner_rows, plane_corner_margins
+
 _PLANE_ROWS = (0, 1, 2, 3, 4, 5)
 _LINE_ROWS = (0, 1, 2, 3, 5)
 _POINT_ROWS = (0, 1, 2)
@@ -240,23 +242,74 @@ class Contact:
 
 class PlaneContact(Contact):
     """Plane contact, Fig. 2(c): 6 constrained DoF, an ``lx × ly`` rectangle centred on the
-    frame (x along the sole, y across it)."""
+    frame (x along the sole, y across it).
+
+    ``conditions="separate"`` (the default): Fig. 2's conditions taken apart, the friction
+    pyramid, the CoP inside the rectangle and |Mz| ≤ μ' n (μ' = ``mu_torsion`` or μ times a
+    third of the half-diagonal). ``conditions="corners"``: the rectangle's contact wrench cone,
+    4-sided pyramids (``pyramid_sides=4``, phase 0) at its corners
+    (:mod:`contacts.plane_corners`): the same rows but the torsion, which is bounded by the
+    friction the corners have left beside the shear and the CoP. The separate bound admits
+    torsion the sole cannot give with its CoP at an edge (a narrow sole pushing off its toe).
+    """
+
+    CONDITIONS = ("separate", "corners")
 
     rows = _PLANE_ROWS
     component_names = ("Fx", "Fy", "Fz", "Mx", "My", "Mz")
     kind = "plane"
 
-    def __init__(self, frame: str, *, lx: float = 0.2, ly: float = 0.1, **kwargs):
+    def __init__(self, frame: str, *, lx: float = 0.2, ly: float = 0.1, conditions: str = "separate", **kwargs):
         if not (0 < lx < math.inf and 0 < ly < math.inf):
             raise ContactConditionError(f"{frame}: plane contact needs finite lx, ly > 0, got {lx}, {ly}")
+        if conditions not in self.CONDITIONS:
+            raise ContactConditionError(f"{frame}: plane contact conditions must be one of {self.CONDITIONS}, "
+                                        f"got {conditions!r}")
+        if conditions == "corners":
+            if kwargs.get("mu_torsion") is not None:
+                raise ContactConditionError(f"{frame}: with conditions='corners' the torsion comes from the corners' "
+                                            "friction; it takes no mu_torsion")
+            if kwargs.get("pyramid_sides", 4) != 4 or kwargs.get("pyramid_phase", 0.0) != 0.0:
+                raise ContactConditionError(f"{frame}: conditions='corners' is the closed form of 4-sided corner "
+                                            "pyramids at phase 0; got pyramid_sides="
+                                            f"{kwargs.get('pyramid_sides', 4)}, pyramid_phase={kwargs.get('pyramid_phase', 0.0)}")
         self.lx, self.ly = float(lx), float(ly)
+        self.conditions = conditions
         super().__init__(frame, **kwargs)
 
     def _half_sizes(self):
         return self.lx / 2, self.ly / 2
 
+    def inequalities(self) -> tuple[np.ndarray, np.ndarray]:
+        """``C f ≤ d``: Fig. 2's rows, with ``conditions="corners"`` the two torsion rows
+        replaced by the corner pyramids' eight (:func:`contacts.plane_corners.corner_rows`)."""
+        C, d = super().inequalities()
+        if not self.unilateral or self.conditions == "separate":
+            return C, d
+        hx, hy = self._half_sizes()
+        T = corner_rows(hx, hy, self.mu * math.cos(math.pi / 4))
+        return np.vstack([C[:-2], T]), np.concatenate([d[:-2], np.zeros(len(T))])
+
+    def margin_constants(self):
+        """The float formula of :meth:`margins` for :func:`wbc.result.contact_margins`."""
+        if self.conditions == "separate" or not self.unilateral or type(self).normal_bounds is not Contact.normal_bounds:
+            return super().margin_constants()
+        return functools.partial(plane_corner_margins, *self._half_sizes())
+
+    def margins(self, f) -> dict[str, float]:
+        """Exact conditions (≥ 0 = held); with ``conditions="corners"`` ``torsion`` is the margin
+        of the corner pyramids' torsion rows [N·m] (:func:`contacts.plane_corners.corner_torsion_margin`)."""
+        if self.conditions == "separate" or not self.unilateral:
+            return super().margins(f)
+        f = np.asarray(f, dtype=float)
+        if f.shape != (self.dim,):
+            raise DimensionError(f"{self.name}: force must have {self.dim} components {self.component_names}, "
+                                 f"got shape {f.shape}")
+        return plane_corner_margins(*self._half_sizes(), f.tolist(), self.activation, self.f_min, self.mu)
+
     def __repr__(self):
-        return f"PlaneContact({self.frame!r}, lx={self.lx}, ly={self.ly}, mu={self.mu})"
+        extra = "" if self.conditions == "separate" else f", conditions={self.conditions!r}"
+        return f"PlaneContact({self.frame!r}, lx={self.lx}, ly={self.ly}, mu={self.mu}{extra})"
 
 
 class LineContact(Contact):

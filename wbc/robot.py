@@ -84,6 +84,7 @@ class FootGeometry:
 
     lx: float
     ly: float
+    conditions: str = "separate"  # the contact conditions of contacts.PlaneContact ("separate", "corners")
 
 
 class Robot:
@@ -474,7 +475,7 @@ def _apply_description(robot: Robot, desc) -> None:
     for side, frame in desc.feet.items():
         robot.frame_id(frame)  # an unknown frame is refused here, with near matches
         robot.feet[side] = frame
-        robot.foot_geometry[frame] = FootGeometry(*desc.sole_size)
+        robot.foot_geometry[frame] = FootGeometry(*desc.sole_size, conditions=desc.sole_conditions)
     for frame in (desc.pelvis, desc.torso, desc.head, *robot.hands.values()):
         if frame is not None:
             robot.frame_id(frame)

@@ -31,7 +31,7 @@ DEFAULT_ARM_KEYWORDS = ("arm", "shoulder", "elbow", "wrist", "gripper", "hand")
 _KEYS = {
     None: {"name", "urdf", "srdf", "package_dirs", "passive_joints", "feet", "hands", "frames", "joints",
            "added_frames", "posture", "collisions", "inertia", "walk", "jump", "window", "ladder", "stand"},
-    "feet": {"left", "right", "sole", "clearance"},
+    "feet": {"left", "right", "sole", "clearance", "conditions"},
     "hands": {"left", "right"},
     "frames": {"pelvis", "torso", "head"},
     "joints": {"arms", "arm_keywords"},
@@ -78,6 +78,7 @@ class RobotDescription:
     posture_joints: dict[str, float]  # joint values over the neutral posture [rad]
     posture_feet_y: float | None  # soles moved to y = ±feet_y (flat, parallel) by IK
     package_dirs: tuple[str, ...] = ()
+    sole_conditions: str = "separate"  # the soles' PlaneContact conditions ("separate" or "corners")
     passive_joints: tuple[str, ...] = ()
     added_frames: list[AddedFrame] = field(default_factory=list)
     collisions: list[dict] = field(default_factory=list)  # extra collision shapes for the plant
@@ -178,6 +179,9 @@ def read_description(data: dict, source: Path | None = None) -> RobotDescription
     sole = _floats(feet["sole"], 2, "feet.sole", where)
     if not all(x > 0 for x in sole):
         raise DescriptionError(f"{where}: feet.sole must be two positive lengths [m], got {feet['sole']!r}")
+    conditions = str(feet.get("conditions", "separate"))
+    if conditions not in ("separate", "corners"):
+        raise DescriptionError(f"{where}: feet.conditions must be 'separate' or 'corners', got {conditions!r}")
     return RobotDescription(
         name=str(data["name"]),
         urdf=_resolve_file(str(data["urdf"]), base, "urdf", where),
@@ -186,6 +190,7 @@ def read_description(data: dict, source: Path | None = None) -> RobotDescription
         feet={"left": str(feet["left"]), "right": str(feet["right"])},
         sole_size=sole,
         sole_clearance=float(feet.get("clearance", 0.0)),
+        sole_conditions=conditions,
         hands={k: str(v) for k, v in data.get("hands", {}).items()},
         pelvis=str(frames["pelvis"]), torso=str(frames["torso"]),
         head=str(frames["head"]) if "head" in frames else None,
