@@ -9,12 +9,15 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
+
+from .bench.timing import machine_info
 
 
 def _run(argv) -> tuple[float, dict]:
@@ -38,8 +41,11 @@ def main(argv=None) -> int:
     beh = [a for a in args.behaviour if a != "--"] or ["walk", "--steps", "2"]
     tmp = Path(tempfile.mkdtemp(prefix="campaign_bench_"))
     common = [beh[0], "--runs", str(args.runs), *beh[1:]]
+    load = [os.getloadavg()[0]]  # the other jobs' share of the cores decides the ratio as much as Ray does
     serial_wall, serial = _run(common + ["--serial", "--out", str(tmp / "serial")])
+    load.append(os.getloadavg()[0])
     par_wall, par = _run(common + ["--workers", str(args.workers), "--out", str(tmp / "ray")])
+    load.append(os.getloadavg()[0])
 
     def stats(data):
         w = np.array([r["wall_s"] for r in data["runs"] if r["status"] == "done"])
@@ -49,7 +55,9 @@ def main(argv=None) -> int:
            "serial_wall_s": serial_wall, "ray_wall_s": par_wall, "ray_wall_s_without_start": par["wall_s"],
            "ratio": par_wall / serial_wall, "ratio_without_start": par["wall_s"] / serial_wall,
            "run_wall_s_serial": stats(serial), "run_wall_s_ray": stats(par),
-           "successes": [serial["summary"]["successes"], par["summary"]["successes"]]}
+           "successes": [serial["summary"]["successes"], par["summary"]["successes"]],
+           "load_average_1min": {"before": load[0], "after_serial": load[1], "after_ray": load[2]},
+           "machine": machine_info()}
     print(json.dumps(res, indent=2))
     if args.out is not None:
         args.out.mkdir(parents=True, exist_ok=True)
