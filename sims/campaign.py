@@ -155,7 +155,7 @@ def execute_run(argv: list, out: str | None = None) -> dict:
         args = build_parser().parse_args(list(argv) + (["--out", out] if out else []))
         m = run_once(args)
         return {"status": "done", "metrics": {k: v for k, v in m.items() if k not in DROP_KEYS},
-                "wall_s": time.perf_counter() - t0}
+                "wall_s": time.perf_counter() - t0, "niceness": os.nice(0)}
     except (Exception, SystemExit) as exc:  # argparse exits; anything a run raises is its outcome
         return {"status": "error", "error": f"{type(exc).__name__}: {exc}", "traceback": traceback.format_exc(limit=12),
                 "wall_s": time.perf_counter() - t0}
@@ -290,6 +290,9 @@ def _init_ray(args):
         ray.init(address=args.address, runtime_env=env or None, log_to_driver=False)
     else:
         workers = args.workers or os.cpu_count() or 1
+        # Ray starts its workers 15 nice levels below the driver; a local campaign's runs are the
+        # command's own work and run at its priority (``nice``) unless RAY_worker_niceness says otherwise
+        os.environ.setdefault("RAY_worker_niceness", "0")
         # the workers import this toolbox from the same tree as the driver
         path = os.pathsep.join([root] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p])
         ray.init(address="local", num_cpus=workers, include_dashboard=False, log_to_driver=False,

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import sys
 
 import numpy as np
@@ -92,6 +93,7 @@ def test_small_campaign_on_ray_records_errors_and_resumes(tmp_path, capsys):
         else:
             assert r["status"] == "done" and r["success"] == (not r["metrics"]["fell"])
             assert r["metrics"]["perturbations"]["random_pushes"] is None
+            assert r["niceness"] == os.nice(0)  # the runs at the command's priority, not Ray's +15
     s = data["summary"]
     assert s["runs_error"] == 1 and s["runs_done"] == 2
     for name in ("success_by_bin.md", "push_map.png", "metrics_distribution.png", "metrics.json", "campaign.log",
