@@ -2,8 +2,8 @@
 that refuse a ladder before the run (:class:`LadderOutOfReach`, a :class:`wbc.WbcError`).
 
 The body rises r = spacing · sin α per climbing cycle while the hands hold their rungs and the
-feet theirs, so r must fit in the arm's range and in the leg's (each from its length with the
-middle hinge at its flexion limit to the straight limb, by forward kinematics), and at an
+feet theirs, so r must fit in the arm's range and in the leg's (each the longest minus the shortest end-to-end
+distance of the limb as its middle hinge sweeps its joint range, by forward kinematics), and at an
 incline the ladder's plane must be within the straight arm from the upright shoulders. Each is
 computed from the robot's model, not from constants. See docs/ladder.md.
 """
@@ -25,13 +25,21 @@ class LadderOutOfReach(wbc.WbcError):
 
 @dataclass
 class LimbDimensions:
-    """A limb from a proximal joint to an end frame: its end-to-end distance straight (the
-    neutral configuration) and with its middle hinge at the flexion limit (the position bound
-    farthest from 0), by forward kinematics; ``flex_max`` that bound (rad)."""
+    """A limb from a proximal joint to an end frame: its longest and shortest end-to-end
+    distance as its middle hinge sweeps the hinge's position range (the other joints neutral),
+    by forward kinematics; ``flex_max`` the hinge angle (rad, absolute) of the shortest.
+
+    The range is scanned rather than taken between the neutral configuration and a bound: a
+    robot's neutral limb need not be straight (G1's neutral elbow is bent 90°), and the limb
+    is longest where the segments line up, wherever that falls in the hinge's range."""
 
     longest: float
     shortest: float
     flex_max: float
+
+    #: hinge angles sampled over its range (the length is smooth in the angle: 0.2° steps on a
+    #: 3 rad range leave the extremes within ~1e-6 of the segments' length)
+    SAMPLES = 801
 
     @property
     def range(self) -> float:
@@ -41,18 +49,20 @@ class LimbDimensions:
     def measure(cls, model, root_joint: str, hinge: str, end_frame: str) -> LimbDimensions:
         data = model.createData()
         j = model.joints[model.getJointId(hinge)]
-        lo, hi = model.lowerPositionLimit[j.idx_q], model.upperPositionLimit[j.idx_q]
-        bound = float(lo if abs(lo) > abs(hi) else hi)
-
-        def length(q):
-            pin.framesForwardKinematics(model, data, q)
-            return float(np.linalg.norm(data.oMf[model.getFrameId(end_frame)].translation
-                                        - data.oMi[model.getJointId(root_joint)].translation))
-
+        lo, hi = float(model.lowerPositionLimit[j.idx_q]), float(model.upperPositionLimit[j.idx_q])
+        if not (np.isfinite(lo) and np.isfinite(hi) and hi > lo):
+            raise wbc.WbcError(f"the ladder's limb hinge {hinge!r} has no finite position range ({lo}, {hi}): "
+                               "its reach range cannot be measured")
+        root, end = model.getJointId(root_joint), model.getFrameId(end_frame)
         q = pin.neutral(model)
-        straight = length(q)
-        q[j.idx_q] = bound
-        return cls(straight, length(q), abs(bound))
+        angles = np.linspace(lo, hi, cls.SAMPLES)
+        lengths = np.empty_like(angles)
+        for i, a in enumerate(angles):
+            q[j.idx_q] = a
+            pin.framesForwardKinematics(model, data, q)
+            lengths[i] = np.linalg.norm(data.oMf[end].translation - data.oMi[root].translation)
+        i_min = int(np.argmin(lengths))
+        return cls(float(lengths.max()), float(lengths[i_min]), abs(float(angles[i_min])))
 
 
 @dataclass
@@ -88,13 +98,13 @@ def check_reachable(robot_name: str, dims: RobotDimensions, spacing: float, incl
     if rise > arm.range:
         raise LadderOutOfReach(
             f"{robot_name} cannot climb {lad}: the body rises {rise:.3f} m per rung while the hands hold, more than "
-            f"the arm's reach range {arm.range:.3f} m (shoulder to grasp {arm.shortest:.3f} m at the elbow's joint limit "
-            f"{arm.flex_max:.2f} rad, {arm.longest:.3f} m straight)")
+            f"the arm's reach range {arm.range:.3f} m (shoulder to grasp {arm.shortest:.3f} m with the elbow at "
+            f"{arm.flex_max:.2f} rad, {arm.longest:.3f} m at its longest)")
     if rise > leg.range:
         raise LadderOutOfReach(
             f"{robot_name} cannot climb {lad}: a foot rises {rise:.3f} m per rung, more than the leg's reach range "
-            f"{leg.range:.3f} m (hip to sole {leg.shortest:.3f} m at the knee's joint limit {leg.flex_max:.2f} rad, "
-            f"{leg.longest:.3f} m straight)")
+            f"{leg.range:.3f} m (hip to sole {leg.shortest:.3f} m with the knee at {leg.flex_max:.2f} rad, "
+            f"{leg.longest:.3f} m at its longest)")
     if incline_deg < 90.0:
         gap = (dims.shoulder_height / math.tan(alpha) + dims.ankle_back) * math.sin(alpha)
         if gap > arm.longest:
