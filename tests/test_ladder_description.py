@@ -24,10 +24,10 @@ def _talos_with_ladder(change):
 
 
 def test_a_robot_without_a_ladder_table_is_refused_naming_the_table(capsys):
-    with pytest.raises(wbc.WbcError, match=r"no ladder design for robot 'g1'.*g1\.toml\) has no \[ladder\] table"):
-        Ladder(wbc.load_robot("g1"), rungs=1)
-    assert main(["ladder", "--robot", "g1", "--rungs", "1", "--quiet"]) == 2
-    assert "error: no ladder design for robot 'g1'" in capsys.readouterr().err
+    with pytest.raises(wbc.WbcError, match=r"no ladder design for robot 'romeo'.*romeo\.toml\) has no \[ladder\] table"):
+        Ladder(wbc.load_robot("romeo"), rungs=1)
+    assert main(["ladder", "--robot", "romeo", "--rungs", "1", "--quiet"]) == 2
+    assert "error: no ladder design for robot 'romeo'" in capsys.readouterr().err
 
 
 def test_talos_description_has_every_ladder_key_and_its_trunk_frames():

@@ -139,6 +139,11 @@ class Ladder(ClimbRecording, Behaviour):
             parent, offset = p["grasp_frame"]["parent"], p["grasp_frame"]["translation"]
             R = np.column_stack([np.asarray(a, float) for a in p["grasp_axes"][side]])
             robot.add_frame(f"{side}_grasp", named(parent, side), offset, R)
+            if p.get("sole_shape"):  # a sole that cannot rest on a rung by its own shapes (read by the plant)
+                spec = {k: named(v, side) if isinstance(v, str) else v for k, v in p["sole_shape"].items()}
+                spec.setdefault("name", f"{side}_rung_sole")
+                extra = [e for e in getattr(robot, "extra_collisions", []) if e.get("name") != spec["name"]]
+                robot.extra_collisions = extra + [spec]
 
     def _build_ladder(self, robot, p, incline_deg, rung_shape, rung_friction) -> None:
         """Refuse a ladder out of the robot's reach (before any IK), list the candidate rungs
