@@ -120,3 +120,21 @@ def test_g1_climbs_one_rung(g1_one_rung):
     assert m["hand_rungs_at_end"] == {"left": beh.params["hands_above"] + 1, "right": beh.params["hands_above"] + 1}
     weight = beh.robot.mass * 9.81
     assert m["unplanned_contact_max_n"] < 0.05 * weight
+
+
+def test_g1s_ladder_collision_links_have_shapes_along_the_shins():
+    """Every link of G1's ``collision_links`` gets a capsule (``--collisions``), and the shin's
+    (the knee link, from the knee to the ankle) covers at least 80 % of the knee-to-ankle
+    distance, so a shin against the rung above is seen."""
+    from wbc.collision import fitted_capsules
+
+    robot = wbc.load_robot("g1")
+    links = list(dict.fromkeys(n.replace("{side}", s) for n in robot.description.params("ladder")["collision_links"]
+                               for s in ("left", "right")))
+    shapes = {c.frame: c for c in fitted_capsules(robot, links)}
+    assert set(shapes) == set(links)
+    m = robot.model
+    for side in ("left", "right"):
+        shin = shapes[f"{side}_knee_link"].geometry
+        ankle = m.jointPlacements[m.getJointId(f"{side}_ankle_pitch_joint")].translation
+        assert 2 * (shin.halfLength + shin.radius) > 0.8 * np.linalg.norm(ankle)

@@ -1102,3 +1102,49 @@ def test_proxsuite_failure_is_answered_by_daqp(robot):
     nxt = ctrl.compute(q, v)  # ProxSuite is tried again, cold (no warm start from a failure)
     assert nxt.status.ok and "after ProxSuite's PROXQP_MAX_ITER_REACHED" in nxt.status.qp_status, nxt.status.qp_status
     assert np.linalg.norm(nxt.tau - ref.tau) < 1e-9 * np.linalg.norm(ref.tau)
+
+
+def test_jacobi_scaled_problem_has_the_optimum_of_its_well_scaled_original():
+    """A QP known in well-scaled variables z (cond(H_z) = 1e3, box, equalities, inequalities),
+    written in x = S⁻¹ z with S spanning 8 decades (diag(H_x) from 1e-8 to 1e8, as a narrow sole's
+    ankle torque against a CoM task): solved through :meth:`QPProblem.jacobi_scaled` its optimum
+    is S⁻¹ z* (z* by DAQP on the well-scaled problem) to 1e-8 relative per component (DAQP's
+    tolerances, 1e-8 primal), and the scaled Hessian has a unit diagonal."""
+    from wbc.backends import make_backend
+    from wbc.qp_problem import QPProblem
+
+    rng = np.random.default_rng(3)
+    k = 12
+    Hz, gz, Az, bz, Cz = _random_qp(rng, k=k, m_eq=2, m_in=10, cond=1e3)
+    uz = rng.uniform(0.1, 1.0, 10)
+    zb = np.full(k, 0.8)
+    z = make_backend("daqp").solve(QPProblem(Hz, gz, Az, bz, Cz, uz, -zb, zb))
+    assert z.ok and z.iterations > 0  # active inequalities: not the unconstrained optimum
+    s = np.logspace(-4, 4, k)  # x = z / s
+    bad = QPProblem(s[:, None] * Hz * s, s * gz, Az * s, bz, Cz * s, uz, -zb / s, zb / s)
+    scaled, d = bad.jacobi_scaled()
+    assert np.allclose(scaled.H.diagonal(), 1.0, rtol=1e-12, atol=0)
+    y = make_backend("daqp").solve(scaled)
+    assert y.ok
+    x = d * y.x
+    np.testing.assert_allclose(x * s, z.x, rtol=0, atol=1e-8 * np.abs(z.x).max())
+
+
+def test_jacobi_scaling_leaves_the_controllers_answers_at_round_off(robot):
+    """The scaling is a change of variables: with and without it, DAQP's τ on the back-end
+    cases (active friction and relaxed hard tasks among them) agree to 1e-5 relative: the
+    internal-force torques are curved only by ε, ~1e-10 of the largest curvature, so either
+    solve's round-off there is ~1e-16 × 1e10 = 1e-6 relative (measured ≤ 1.2e-6, on the relaxed
+    case; ProxSuite and DAQP agree to 5e-5, test_backends_agree); q̈, which does not see those
+    torques, to 1e-6 (measured 1.8e-7 on the relaxed case, whose hard tasks weigh 1e4: condition
+    number 8e12 unscaled; ≤ 3e-12 on the others; there the scaled answer's objective is the lower
+    one, by 5e-14 relative, both feasible to 1e-14)."""
+    for name, q, v, contacts, tasks in _backend_cases(robot):
+        res = {on: wbc.QPController(robot, contacts, tasks, solver="daqp", inactive_shortcut=False, jacobi_scaling=on,
+                                    energy_weight=CASE_ETA).compute(q, v) for on in (True, False)}
+        a, b = res[True], res[False]
+        assert not a.status.fallback and not b.status.fallback, name
+        assert a.status.relaxed == b.status.relaxed == (name == "relaxed")
+        scale = np.linalg.norm(b.tau)
+        assert np.linalg.norm(a.tau - b.tau) < 1e-5 * scale, (name, np.linalg.norm(a.tau - b.tau) / scale)
+        assert np.linalg.norm(a.qdd - b.qdd) < 1e-6 * max(1.0, np.linalg.norm(b.qdd)), name

@@ -72,11 +72,16 @@ class QPController(Controller):
     regularization_scale : ``"energy"`` (default: ε relative to ηW, the closed form's objective)
         or ``"level"`` (ε relative to the level's whole Hessian: better conditioned, but it
         competes with the soft tasks; docs/controllers.md).
+    jacobi_scaling : solve every QP in the torques divided by the square roots of the Hessian's
+        diagonal (:meth:`~wbc.qp_problem.QPProblem.jacobi_scaled`; the same optimum, a unit
+        diagonal), default True: the torque-space Hessian's diagonal spans many decades (G1's
+        narrow soles: condition number 7e13 unscaled) and DAQP, which does not equilibrate,
+        fails on it. ``False`` passes the problem as built (to compare).
 
     After :meth:`compute`: ``last_result`` (the :class:`ControlResult`), ``last_tau`` (the last
     torque that solved the QP) and, after a failed solve, ``last_failed_qp`` (the arrays of the
     scaled :class:`~wbc.qp_problem.QPProblem` the back-end rejected and its status, for
-    post-mortem inspection).
+    post-mortem inspection; with ``jacobi_scaling`` the problem in y = τ / d and ``column_scale`` d).
     """
 
     solver_name = "proxsuite"
@@ -85,7 +90,7 @@ class QPController(Controller):
                  energy_weight: float = 0.1, regularization: float = DEFAULT_REGULARIZATION,
                  torque_limits=None, limits=(), relax_weight: float = 1e4, fallback_blend_steps: int = 20,
                  solver_options: dict | None = None, diagnose: bool = True, regularization_scale: str = "energy",
-                 inactive_shortcut: bool = True, warm_active_set: bool = True):
+                 inactive_shortcut: bool = True, warm_active_set: bool = True, jacobi_scaling: bool = True):
         super().__init__(robot, contacts, tasks)
         if energy not in ("total", "torque"):
             raise WbcError(f"energy must be 'total' or 'torque', got {energy!r}")
@@ -97,6 +102,7 @@ class QPController(Controller):
         self.regularization_scale = regularization_scale
         self.inactive_shortcut = bool(inactive_shortcut)
         self.warm_active_set = bool(warm_active_set)
+        self.jacobi_scaling = bool(jacobi_scaling)
         self.energy = energy
         self.energy_weight = float(energy_weight)
         self.regularization = float(regularization)
@@ -194,6 +200,9 @@ class QPController(Controller):
         """One solve of ``problem`` by the back-end of ``key``; with ``shortcut`` (the control
         levels) and :attr:`inactive_shortcut`, first the exact-KKT answers of :mod:`wbc.kkt`
         (no active inequality, then the last back-end solution's active set)."""
+        d = None
+        if self.jacobi_scaling:  # solved in y = τ / d (see QPProblem.jacobi_scaled), answered in τ
+            problem, d = problem.jacobi_scaled()
         t = time.perf_counter()
         direct = shortcut and self.inactive_shortcut
         sol = None
@@ -218,7 +227,10 @@ class QPController(Controller):
                 self._active[key] = active_set_of(sol.x, problem)
         self._qp_time += time.perf_counter() - t
         if not sol.ok:
-            self.last_failed_qp = {**problem.arrays(), "status": sol.status}
+            self.last_failed_qp = {**problem.arrays(), "status": sol.status,
+                                   "column_scale": np.ones(problem.H.shape[0]) if d is None else d}
+        elif d is not None:
+            sol.x = sol.x * d
         return sol
 
     # ---------------------------------------------------------------- pieces

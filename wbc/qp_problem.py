@@ -34,6 +34,25 @@ class QPProblem:
         """(variables, equalities, inequality rows, has a box): what a persistent solver is built for."""
         return (self.H.shape[0], self.A.shape[0], self.C.shape[0], self.lb is not None)
 
+    def jacobi_scaled(self) -> tuple[QPProblem, np.ndarray]:
+        """The same QP in the variables y = x / d, d = diag(H)^(-1/2) (Jacobi scaling), and d:
+        min ½ yᵀ(DHD)y + (Dg)ᵀy s.t. (AD) y = b, l ≤ (CD) y ≤ u, lb/d ≤ y ≤ ub/d, D = diag(d).
+
+        The optimum is x = D y* exactly (a change of variables); only round-off differs. DHD has
+        a unit diagonal, so its condition number is within a factor n of the best any diagonal
+        scaling gives (van der Sluis, 1969): the torque-space Hessian's diagonal spans many
+        decades (a narrow sole's ankle-roll torque against a CoM task's), which an active-set
+        solver without its own equilibration (DAQP) pays for in its factorisations."""
+        dg = self.H.diagonal()
+        if not (dg > 0).all():  # not positive definite: left as it is for the back-end to judge
+            return self, np.ones(len(dg))
+        d = 1.0 / np.sqrt(dg)
+        H = self.H * d
+        H *= d[:, None]
+        lb = None if self.lb is None else np.maximum(self.lb / d, -INF)
+        ub = None if self.ub is None else np.minimum(self.ub / d, INF)
+        return QPProblem(H, self.g * d, self.A * d, self.b, self.C * d, self.u, lb, ub, self.l), d
+
     def arrays(self) -> dict:
         """The nine arrays by name (for a post-mortem record)."""
         return {k: getattr(self, k) for k in ("H", "g", "A", "b", "C", "u", "lb", "ub", "l")}
