@@ -2,10 +2,11 @@
 that refuse a ladder before the run (:class:`LadderOutOfReach`, a :class:`wbc.WbcError`).
 
 The body rises r = spacing · sin α per climbing cycle while the hands hold their rungs and the
-feet theirs, so r must fit in the arm's range and in the leg's (each the longest minus the shortest end-to-end
-distance of the limb as its middle hinge sweeps its joint range, by forward kinematics), and at an
-incline the ladder's plane must be within the straight arm from the upright shoulders. Each is
-computed from the robot's model, not from constants. See docs/ladder.md.
+feet theirs, so r must fit in the arm's range and in the leg's (each the longest minus the
+shortest end-to-end distance of the limb as its middle hinge sweeps its joint range, by forward
+kinematics), and at an incline the ladder's plane must be within the longest arm from the
+upright shoulders. Each is computed from the robot's model, not from constants. See
+docs/ladder.md.
 """
 
 from __future__ import annotations
