@@ -74,9 +74,11 @@ class QPController(Controller):
         competes with the soft tasks; docs/controllers.md).
     jacobi_scaling : solve every QP in the torques divided by the square roots of the Hessian's
         diagonal (:meth:`~wbc.qp_problem.QPProblem.jacobi_scaled`; the same optimum, a unit
-        diagonal), default True: the torque-space Hessian's diagonal spans many decades (G1's
-        narrow soles: condition number 7e13 unscaled) and DAQP, which does not equilibrate,
-        fails on it. ``False`` passes the problem as built (to compare).
+        diagonal). The torque-space Hessian's diagonal can span many decades (G1's narrow soles
+        on a ladder: condition number 7e13 unscaled), which DAQP, not equilibrating, fails on.
+        Default False: it changes the answers at round-off (≤ 4e-6 N·m on Talos's ladder), and
+        Talos's vertical one-rung climb, which depends on round-off, falls with it
+        (docs/controllers.md).
 
     After :meth:`compute`: ``last_result`` (the :class:`ControlResult`), ``last_tau`` (the last
     torque that solved the QP) and, after a failed solve, ``last_failed_qp`` (the arrays of the
@@ -90,7 +92,7 @@ class QPController(Controller):
                  energy_weight: float = 0.1, regularization: float = DEFAULT_REGULARIZATION,
                  torque_limits=None, limits=(), relax_weight: float = 1e4, fallback_blend_steps: int = 20,
                  solver_options: dict | None = None, diagnose: bool = True, regularization_scale: str = "energy",
-                 inactive_shortcut: bool = True, warm_active_set: bool = True, jacobi_scaling: bool = True):
+                 inactive_shortcut: bool = True, warm_active_set: bool = True, jacobi_scaling: bool = False):
         super().__init__(robot, contacts, tasks)
         if energy not in ("total", "torque"):
             raise WbcError(f"energy must be 'total' or 'torque', got {energy!r}")

@@ -273,6 +273,7 @@ class Ladder(ClimbRecording, Behaviour):
                                            # climb amplifies the ~1e-6 (relative) differences between the
                                            # last active set's exact optimum and DAQP's (docs/ladder.md)
                                            warm_active_set=warm_active_set,
+                                           jacobi_scaling=bool(p.get("jacobi_scaling", False)),
                                            limits=[self.collisions] if self.collisions is not None else [])
         # §IV: a limb's contact ramps out over the last ``ramp`` of the move phase before its
         # swing (removed at the phase's end) and in from the touch-down or grasp (the ramp's end

@@ -21,7 +21,8 @@ GRASPS = ("fixed", "point")
 #: ``com_weight_crouch``, ``foot_y_ground``, ``gripper_keyword`` (the name fragment of the gripper
 #: joints, default "gripper"), ``hands_above``, ``pelvis_frame`` / ``torso_frame`` (default: the
 #: description's ``[frames]``), ``sole_shape`` (a collision shape the plant adds under each
-#: sole for the rungs, the keys of :class:`sims.plant.PyBulletPlant`'s ``extra_collisions``).
+#: sole for the rungs, the keys of :class:`sims.plant.PyBulletPlant`'s ``extra_collisions``),
+#: ``jacobi_scaling`` (the QP's, :class:`wbc.QPController`; default false).
 #: Lengths in m, times in s, ``{side}`` in a frame or joint name stands for "left" / "right".
 LADDER_KEYS = (
     "spacing", "x_base", "width", "rung_radius", "foot_offset", "ankle_back", "grasp_frame", "grasp_axes",
@@ -32,7 +33,8 @@ LADDER_KEYS = (
     "t_shift", "t_foot", "t_rise", "t_hand_shift", "t_hand", "t_centre", "ramp",
 )
 LADDER_OPTIONAL_KEYS = ("inclined", "gains", "keep_behind", "torso_pitch", "com_weight_crouch", "foot_y_ground",
-                        "gripper_keyword", "hands_above", "pelvis_frame", "torso_frame", "sole_shape")
+                        "gripper_keyword", "hands_above", "pelvis_frame", "torso_frame", "sole_shape",
+                        "jacobi_scaling")
 
 #: The entries the nested tables of ``[ladder]`` must have.
 _SUBKEYS = {"grasp_frame": ("parent", "translation"), "grasp_axes": SIDES,
