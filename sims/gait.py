@@ -309,10 +309,18 @@ class WalkingPattern:
         b = 64 * s**3 * (1 - s) ** 3
         db = 192 * s**2 * (1 - s) ** 2 * (1 - 2 * s)
         ddb = 384 * s * (1 - s) * (1 - 5 * s + 5 * s**2)
-        d = p1 - p0
-        h = np.array([0.0, 0.0, self.step_height])
         dy = _wrap(y1 - y0)
-        pos, vel, acc = p0 + d * q + h * b, (d * dq + h * db) / T, (d * ddq + h * ddb) / T**2
+        # p0 + d q + h b, (d q' + h b') / T, (d q'' + h b'') / T² with d = p1 − p0 and h = (0, 0,
+        # step height): per axis in floats, the same operations in the same order as on the
+        # 3-vectors (NumPy's elementwise operations round as Python's), without ~15 array calls
+        T2 = T**2
+        pos, vel, acc = [], [], []
+        for a, b_, h in zip(p0.tolist(), p1.tolist(), (0.0, 0.0, self.step_height)):
+            d = b_ - a
+            pos.append(a + d * q + h * b)
+            vel.append((d * dq + h * db) / T)
+            acc.append((d * ddq + h * ddb) / T2)
+        pos, vel, acc = np.array(pos), np.array(vel), np.array(acc)
         shifts = self._swing_shifts.get((side, i))
         if shifts:
             # a target moved at t_a by delta: the path is the old one plus delta m((t - t_a) / (t_b - t_a)),

@@ -15,6 +15,7 @@ from __future__ import annotations
 import contextlib
 import difflib
 import math
+import operator
 import os
 import sys
 import tempfile
@@ -33,6 +34,9 @@ from wbc.exceptions import DimensionError, NonFiniteError, UnknownFrameError, Wb
 __all__ = ["Push", "PyBulletPlant", "grasp_wrench", "patch_urdf"]
 
 GRAVITY = 9.81
+
+#: position and velocity of one of PyBullet's ``getJointStates`` tuples
+_FIRST, _SECOND = operator.itemgetter(0), operator.itemgetter(1)
 
 
 # ------------------------------------------------------------------ URDF patching
@@ -550,6 +554,12 @@ class PyBulletPlant(PlantBase):
         self._one_dof_q = np.array([self._pin_joints[k][0] for k in self._one_dof], dtype=int)
         self._continuous = [k for k, jt in enumerate(self._pin_joints) if jt[1] != 1]
         self._joint_v = np.array([jt[2] for jt in self._pin_joints], dtype=int)
+        # the usual layout: 1-dof joints only, after the base in q and v in the model's order
+        # (state() then fills both from PyBullet's tuples without index arrays)
+        self._joint_q0, self._joint_v0 = (7, 6) if self.robot.floating_base else (0, 0)
+        self._joints_in_order = (not self._continuous
+                                 and np.array_equal(self._one_dof_q, np.arange(self._joint_q0, model.nq))
+                                 and np.array_equal(self._joint_v, np.arange(self._joint_v0, model.nv)))
         mapped = {b for *_, b in self._pin_joints}
         extra = [self.client.getJointInfo(self.body, j)[1].decode() for j in range(self.num_links)
                  if self._joint_type[j] != pb.JOINT_FIXED and j not in mapped]
@@ -718,27 +728,36 @@ class PyBulletPlant(PlantBase):
         """``(q, v)`` in Pinocchio's conventions: the exact inverse of :meth:`reset`."""
         model = self.model
         c = self.client
-        q = np.zeros(model.nq)
-        v = np.zeros(model.nv)
+        # every entry is written below: no zero fill
+        q = np.empty(model.nq)
+        v = np.empty(model.nv)
         if self.robot.floating_base:
             pos, orn = c.getBasePositionAndOrientation(self.body)
             oMi = pin.XYZQUATToSE3(np.array(pos + orn))
             oMb = oMi * self._iMb
-            q[:7] = pin.SE3ToXYZQUAT(oMb)
+            xq = pin.SE3ToXYZQUAT(oMb)
+            q[:7] = xq
             lin, ang = c.getBaseVelocity(self.body)
             wx, wy, wz = ang
-            rx, ry, rz = (oMi.translation - oMb.translation).tolist()
+            # r = COM − origin: oMi's translation is `pos` itself, oMb's the first three of xq
+            bx, by, bz = xq[:3].tolist()
+            rx, ry, rz = pos[0] - bx, pos[1] - by, pos[2] - bz
             # v_origin = v_com − ω × r, written out (np.cross is slow)
             v_origin = np.array([lin[0] - (wy * rz - wz * ry), lin[1] - (wz * rx - wx * rz), lin[2] - (wx * ry - wy * rx)])
             RT = oMb.rotation.T
             v[0:3] = RT @ v_origin
             v[3:6] = RT @ np.array(ang)
         states = c.getJointStates(self.body, self._pin_joint_indices)
+        n = len(states)
+        if self._joints_in_order:  # the 1-dof joints fill q and v after the base, in the model's order
+            q[self._joint_q0:] = np.fromiter(map(_FIRST, states), float, n)
+            v[self._joint_v0:] = np.fromiter(map(_SECOND, states), float, n)
+            return q, v
         q[self._one_dof_q] = [states[k][0] for k in self._one_dof]
         for k in self._continuous:  # (cos, sin)
             idx_q = self._pin_joints[k][0]
             q[idx_q], q[idx_q + 1] = np.cos(states[k][0]), np.sin(states[k][0])
-        v[self._joint_v] = [st[1] for st in states]
+        v[self._joint_v] = np.fromiter(map(_SECOND, states), float, n)
         return q, v
 
     # ----------------------------------------------------------------- stepping
@@ -813,6 +832,35 @@ class PyBulletPlant(PlantBase):
         M = self.link_origin(ref) if frame_placement is None else frame_placement
         li, P, _, _, F = self._contact_arrays()
         return wrench_at(P, F, self._cluster_mask(ref.index)[li + 1], M.translation, M.rotation)
+
+    def contact_force(self, link, frame_placement: pin.SE3) -> np.ndarray:
+        """The force part of :meth:`contact_wrench` (3,): the same number, from PyBullet's own
+        tuples when this step's points have not been parsed (a behaviour's touch-down test
+        reads it every step; the logger parses the points after the run)."""
+        if self._contact_cache_step == self.n_steps:
+            return self.contact_wrench(link, frame_placement)[:3]
+        mask = self._cluster_mask(self._link(link).index)
+        body = self.body
+        f = None
+        for pt in self._raw_contact_points():
+            if pt[1] == body and pt[2] != body:
+                li, sign = pt[3], 1.0
+            elif pt[2] == body and pt[1] != body:
+                li, sign = pt[4], -1.0
+            else:
+                continue
+            if not mask[li + 1]:
+                continue
+            # parse_contact_points' total force ON the robot, per axis in floats (its array
+            # operations round the same way): sign (n fn) + sign (f1 d1 + f2 d2)
+            fn, f1, f2 = float(pt[9]), float(pt[10]), float(pt[12])
+            row = [sign * (float(n) * fn) + sign * (f1 * float(a) + f2 * float(b))
+                   for n, a, b in zip(pt[7], pt[11], pt[13])]
+            # summed point after point, as NumPy's reduction over the rows
+            f = row if f is None else [x + y for x, y in zip(f, row)]
+        if f is None:
+            return np.zeros(3)
+        return frame_placement.rotation.T @ np.array(f)
 
     def contact_snapshot(self):
         """This step's contact points as kept by a logger: the parsed arrays (link index (n,),

@@ -32,7 +32,7 @@ def _gain(name: str, value, dim: int) -> np.ndarray:
 
 
 def _vec(name: str, value, dim: int) -> np.ndarray:
-    if type(value) is np.ndarray and value.dtype == np.float64 and value.shape == (dim,) and math.isfinite(value @ value):
+    if type(value) is np.ndarray and value.dtype == np.float64 and value.shape == (dim,) and math.isfinite(value.dot(value)):
         return value  # the per-step case (as np.asarray: no copy); anything else is checked below
     arr = np.asarray(value, dtype=float).reshape(-1)
     if arr.shape != (dim,):

@@ -19,6 +19,9 @@ class ComTask(MotionTask):
     def set_target(self, position, velocity=None, acceleration=None) -> None:
         """Reference position (3,) and optional velocity / acceleration (3,)."""
         self.target = _vec("com target", position, 3)
+        if self._all_axes:  # no row selection: the references as given (checked there)
+            self.set_velocity_reference(velocity, acceleration)
+            return
         self.set_velocity_reference(
             None if velocity is None else _vec("com velocity", velocity, 3)[self.axes],
             None if acceleration is None else _vec("com acceleration", acceleration, 3)[self.axes],

@@ -28,4 +28,4 @@ def test_logged_min_margin_and_residuals_equal_the_status_values():
     np.testing.assert_array_equal(log["min_margin"], expect)
     for name in log.task_names:
         residuals = np.array([st.task_residuals.get(name, np.nan) for st in statuses])
-        np.testing.assert_allclose(log[f"res/{name}"], residuals, rtol=1e-12, atol=1e-15)
+        np.testing.assert_array_equal(log[f"res/{name}"], residuals)  # the same operations on the same rows

@@ -56,7 +56,11 @@ def contact_schedule() -> ContactSchedule:
 
 def measured_normal(plant, robot, frame: str) -> float:
     """The normal force [N] the plant measures on ``frame``'s link, in the frame's placement
-    (negative: pushing on the ground)."""
+    (negative: pushing on the ground): the force part alone where the plant gives it
+    (``contact_force``, the same number as ``contact_wrench``'s without its moments)."""
+    force = getattr(plant, "contact_force", None)
+    if force is not None:
+        return float(force(frame, robot.frame_placement(frame))[2])
     return float(plant.contact_wrench(frame, robot.frame_placement(frame))[2])
 
 

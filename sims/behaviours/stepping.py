@@ -241,8 +241,8 @@ class Stepping:
                 ctrl.remove_task(task)
         last = getattr(ctrl, "last_result", None)
         forces = last.forces if last is not None else {}
-        self.shear.loads = tuple(-float(forces[c.name][2]) if c.name in forces else 0.0
-                                 for c in (self.contacts["left"], self.contacts["right"]))
+        fl, fr = forces.get(self.contacts["left"].name), forces.get(self.contacts["right"].name)
+        self.shear.loads = (-float(fl[2]) if fl is not None else 0.0, -float(fr[2]) if fr is not None else 0.0)
 
     def _swing_target(self, side, t, progress, in_swing):
         """Swing reference (position, velocity, acceleration, foot state) at ``t``."""
@@ -264,9 +264,9 @@ class Stepping:
         pos, vel, acc, fs = self._swing_target(side, t, progress, in_swing)
         ratio = 1.0 if progress < 0.7 else 1.0 - (1.0 - self.landing_gain_ratio) * (progress - 0.7) / 0.3
         set_pd_gains(task, self.gains["swing"]["kp"] * ratio)
-        v6, a6 = np.zeros(6), np.zeros(6)  # [linear; angular] (np.r_ costs ~10 µs a call)
-        v6[:3], v6[5] = vel, fs.yaw_rate
-        a6[:3], a6[5] = acc, fs.yaw_acc
+        # [linear; angular], one conversion each (np.r_ costs ~10 µs a call)
+        v6 = np.array([*vel.tolist(), 0.0, 0.0, fs.yaw_rate])
+        a6 = np.array([*acc.tolist(), 0.0, 0.0, fs.yaw_acc])
         task.set_target(pin.SE3(rot_z(fs.yaw), pos), v6, a6)
         self._swing_ref[side] = pos
         if progress > 0.5 and measured_normal(plant, self.robot, self.robot.feet[side]) > self.touchdown_n:
