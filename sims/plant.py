@@ -769,7 +769,7 @@ class PyBulletPlant(PlantBase):
         if tau.ndim != 1 or tau.shape[0] != k:
             raise DimensionError(f"tau_k must be a vector of size k = {k} "
                                  f"(robot.actuated_joint_names order), got shape {tau.shape}")
-        if not math.isfinite(tau @ tau) and not np.all(np.isfinite(tau)):  # the dot: one call when fine
+        if not math.isfinite(tau.dot(tau)) and not np.all(np.isfinite(tau)):  # the dot: one call when fine
             bad = np.flatnonzero(~np.isfinite(tau))
             names = [self.robot.actuated_joint_names[i] for i in bad[:5]]
             raise NonFiniteError(f"tau_k has NaN or inf at indices {bad.tolist()} ({', '.join(names)}); "

@@ -160,7 +160,8 @@ class Runner:
         # seconds in: state read, behaviour, controller, logging, plant step, and the model update the
         # behaviour did for the controller (in the behaviour's interval, counted in the controller's
         # own time as ``model_update_before``: moved from the one to its own part)
-        loop = np.zeros(6)
+        # (Python floats: a NumPy in-place add costs more than the sums themselves)
+        s_state = s_beh = s_ctrl = s_log = s_plant = s_model = 0.0
         for i in range(n_steps):
             t = i * cfg.dt
             if i % cfg.control_period == 0:
@@ -172,7 +173,7 @@ class Runner:
                 res = beh.controller.compute(q, v)
                 t3 = pc()
                 tau = res.tau
-                if not math.isfinite(tau @ tau) and not np.all(np.isfinite(tau)):  # never reached: controllers fall back first
+                if not math.isfinite(tau.dot(tau)) and not np.all(np.isfinite(tau)):  # never reached: controllers fall back first
                     raise WbcError(f"non-finite torque at t={t:.3f}s")
                 log.record(t, q, v, res, plant, beh)
                 if fell_at is None and beh.fallen(q, plant):
@@ -181,11 +182,14 @@ class Runner:
                         break
                 t4 = pc()
                 model = res.status.timings_us.get("model_update_before", 0.0) * 1e-6
-                loop[:4] += (t1 - t0, t2 - t1 - model, t3 - t2, t4 - t3)
-                loop[5] += model
+                s_state += t1 - t0
+                s_beh += t2 - t1 - model
+                s_ctrl += t3 - t2
+                s_log += t4 - t3
+                s_model += model
             t5 = pc()
             plant.step(tau)
-            loop[4] += pc() - t5
+            s_plant += pc() - t5
             if recorder is not None and i % frame_every == 0:
                 recorder.add(plant.render(*cfg.video_size, target=beh.camera_target(plant)))
             if cfg.realtime:
@@ -197,7 +201,7 @@ class Runner:
                 print(f"  [{beh.name}] t = {t + cfg.dt:5.2f} / {cfg.duration:.2f} s  ({100 * (i + 1) / n_steps:3.0f} %, "
                       f"{elapsed:5.1f} s wall)", file=sys.stderr, flush=True)
                 next_report += 0.1
-        return fell_at, time.perf_counter() - wall0, loop
+        return fell_at, time.perf_counter() - wall0, np.array([s_state, s_beh, s_ctrl, s_log, s_plant, s_model])
 
     def _replay(self, log, beh_plant) -> None:
         """Replay the logged control steps in a fresh behaviour without the plant (:mod:`sims.replay`)."""
