@@ -11,6 +11,9 @@ from .metrics import hand_wrenches, unplanned_contact_forces
 from .params import SIDES
 
 _NAN3 = np.full(3, np.nan)
+#: per side, the keys :meth:`ClimbRecording.extra_log` writes (built once: f-strings per step add up)
+_KEYS = {s: (f"{s}_hand/active", f"{s}_hand/activation", f"{s}_hand/raw", f"{s}_hand/held", f"{s}_hand/f_pred",
+             f"{s}_foot_rung", f"{s}_hand_rung", f"{s}_foot", f"{s}_hand") for s in SIDES}
 
 
 class ClimbRecording:
@@ -34,27 +37,27 @@ class ClimbRecording:
                 self._distance_log.append((len(self._contact_log) - 1, self._closest_distance(plant)))
         active = self.controller.contacts
         res = self.controller.last_result
-        for s in SIDES:
+        swing_ref = self.swing_ref
+        for s, (k_active, k_activation, k_raw, k_held, k_pred, k_foot_rung, k_hand_rung, foot, hand) in _KEYS.items():
             c = self.hand_contacts[s]
             on = c in active
-            out[f"{s}_hand/active"] = float(on)
-            out[f"{s}_hand/activation"] = c.activation if on else 0.0
+            out[k_active] = float(on)
+            out[k_activation] = c.activation if on else 0.0
             raw = np.zeros(6)
             ids = self.grasp_ids[s]
             if plant is not None and ids:
                 st = plant.constraint_state(ids[0])
                 raw[:len(st)] = st
-            out[f"{s}_hand/raw"] = raw
-            out[f"{s}_hand/held"] = float(bool(ids))
+            out[k_raw] = raw
+            out[k_held] = float(bool(ids))
             pred = np.zeros(6)
             if res is not None and on:
                 pred[list(c.rows)] = res.forces[c.name]
-            out[f"{s}_hand/f_pred"] = pred
-            out[f"{s}_foot_rung"] = float(self.foot_rung[s])
-            out[f"{s}_hand_rung"] = float(self.hand_rung[s])
-            for limb in ("foot", "hand"):
-                key = f"{s}_{limb}"
-                out[f"ref/{key}"] = self.swing_ref.get(key, _NAN3)
+            out[k_pred] = pred
+            out[k_foot_rung] = float(self.foot_rung[s])
+            out[k_hand_rung] = float(self.hand_rung[s])
+            out["ref/" + foot] = swing_ref.get(foot, _NAN3)
+            out["ref/" + hand] = swing_ref.get(hand, _NAN3)
         return out
 
     #: sample the plant's closest robot–ladder distance every this many control steps (a query
