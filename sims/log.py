@@ -228,14 +228,16 @@ class RunLog:
         """``<contact>/f_meas``: per step, the plant's contact points on each tracked frame's
         rigid body summed into a wrench at the frame (its logged pos/rot), robot on the
         environment (the plant reports forces ON the robot: sign flipped, the paper's)."""
-        from .plant import parse_contact_points, wrench_at
+        from .plant import parse_contact_points_many, wrench_at
 
         r = self.rows
         if not self._snapshots or self._masks is None:
             return
-        # parsed arrays (5-tuple of arrays), or PyBullet's raw tuples to parse now
-        parsed = [s if len(s) == 5 and isinstance(s[0], np.ndarray) else parse_contact_points(s, self._body)
-                  for s in self._snapshots]
+        # parsed arrays (5-tuple of arrays), or PyBullet's raw tuples, parsed now all at once
+        parsed = list(self._snapshots)
+        raw = [i for i, s in enumerate(parsed) if not (len(s) == 5 and isinstance(s[0], np.ndarray))]
+        for i, p in zip(raw, parse_contact_points_many([parsed[i] for i in raw], self._body)):
+            parsed[i] = p
         for (name, _, _, keys), mask in zip(self._tracked_rows, self._masks):
             pos, rot = r[keys[0]], r[keys[1]]
             r[keys[5]] = [-wrench_at(P, F, mask[li + 1], p, R) for (li, P, _, _, F), p, R in zip(parsed, pos, rot)]

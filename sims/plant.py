@@ -288,6 +288,38 @@ def parse_contact_points(points, body: int):
     return a[:, 0].astype(int), a[:, 2:5], sign[:, 0] * fn, fr, total
 
 
+def parse_contact_points_many(steps, body: int) -> list:
+    """:func:`parse_contact_points` of each of ``steps`` (one ``getContactPoints`` answer a step),
+    its arithmetic done once over every step's points: row by row the same operations, so
+    the same numbers (a logger's after-the-run pass; one array conversion instead of one a step)."""
+    rows, counts = [], []
+    for points in steps:
+        n0 = len(rows)
+        for pt in points:
+            if pt[1] == body and pt[2] != body:
+                li, sign, p_env = pt[3], 1.0, pt[6]
+            elif pt[2] == body and pt[1] != body:  # not expected with bodyA=robot
+                li, sign, p_env = pt[4], -1.0, pt[5]
+            else:
+                continue
+            rows.append((li, sign, *p_env, pt[9], *pt[7], pt[10], *pt[11], pt[12], *pt[13]))
+        counts.append(len(rows) - n0)
+    empty = parse_contact_points((), body)
+    if not rows:
+        return [empty for _ in counts]
+    a = np.array(rows, dtype=float)
+    sign = a[:, 1:2]
+    fn = a[:, 5]
+    fr = sign * (a[:, 9:10] * a[:, 10:13] + a[:, 13:14] * a[:, 14:17])
+    total = sign * (a[:, 6:9] * fn[:, None]) + fr
+    parsed = (a[:, 0].astype(int), a[:, 2:5], sign[:, 0] * fn, fr, total)
+    out, i = [], 0
+    for n in counts:
+        out.append(tuple(x[i:i + n] for x in parsed) if n else empty)
+        i += n
+    return out
+
+
 def wrench_at(P: np.ndarray, F: np.ndarray, keep: np.ndarray, origin: np.ndarray, R: np.ndarray) -> np.ndarray:
     """Σ of the point forces ``F[keep]`` (world) applied at ``P[keep]`` as a wrench ``[f; m]``
     about ``origin``, in the axes of the rotation ``R`` (world ← frame)."""

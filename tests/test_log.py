@@ -125,3 +125,25 @@ def test_the_plants_contact_force_is_its_contact_wrenchs_force():
     assert cases["both"] > 100 and cases["one"] > 100
     for f, w in compare:
         assert f.tolist() == w.tolist()
+
+
+def test_the_contact_points_of_many_steps_parse_as_each_step_alone():
+    """``parse_contact_points_many`` (the log's after-the-run pass) against
+    ``parse_contact_points`` of each step: the same arrays to the last bit, steps without a
+    contact included."""
+    from sims.plant import PyBulletPlant, parse_contact_points, parse_contact_points_many
+
+    robot = wbc.load_robot("talos")
+    plant = PyBulletPlant(robot)
+    q = robot.q_reference("half_sitting")
+    q[2] += 0.02  # a short fall onto the feet: steps with no contact, then with
+    plant.reset(q)
+    steps = []
+    for _ in range(60):
+        plant.step(np.zeros(len(robot.actuated_joint_names)))
+        steps.append(plant.raw_contact_points())
+    assert not steps[0] and max(len(s) for s in steps) >= 2
+    for one, many in zip([parse_contact_points(s, plant.body) for s in steps], parse_contact_points_many(steps, plant.body)):
+        for a, b in zip(one, many):
+            assert a.dtype == b.dtype and a.shape == b.shape
+            np.testing.assert_array_equal(a, b)
