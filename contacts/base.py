@@ -39,6 +39,7 @@ import numpy as np
 
 from wbc.exceptions import ContactConditionError, DimensionError
 from wbc.formulation import stack_inequalities  # noqa: F401  (re-exported: generic over contacts)
+from wbc.robot import LOCAL
 
 _PLANE_ROWS = (0, 1, 2, 3, 4, 5)
 _LINE_ROWS = (0, 1, 2, 3, 5)
@@ -65,6 +66,7 @@ class Contact:
         unilateral: bool = True,
         grip_force: float = 800.0,
         grip_moment: float = 80.0,
+        damping: float = 0.0,
         name: str | None = None,
     ):
         if not isinstance(frame, str) or not frame:
@@ -80,6 +82,8 @@ class Contact:
                                         f"got {grip_force}, {grip_moment}")
         if int(pyramid_sides) < 3:
             raise ContactConditionError(f"{frame}: the friction pyramid needs >= 3 sides, got {pyramid_sides}")
+        if not (math.isfinite(damping) and damping >= 0):
+            raise ContactConditionError(f"{frame}: contact damping must be finite and >= 0 [1/s], got {damping}")
         self.frame = frame
         self.name = name or frame
         self.mu = float(mu)
@@ -93,6 +97,7 @@ class Contact:
         self.unilateral = bool(unilateral)
         self.grip_force = float(grip_force)
         self.grip_moment = float(grip_moment)
+        self.damping = float(damping)
         self.activation = 1.0
         self._frame_id: int | None = None
 
@@ -121,8 +126,19 @@ class Contact:
         return J[self._row_index] if self.dim < 6 else J
 
     def drift(self, robot) -> np.ndarray:
-        """J̇_c q̇: the frame's classical acceleration at q̈ = 0, in the contact frame."""
-        a = robot.frame_drift(self._frame_id if self._frame_id is not None else self.frame_id(robot))
+        """J̇_c q̇ (the frame's classical acceleration at q̈ = 0, in the contact frame) plus
+        ``damping`` · J_c q̇.
+
+        The contact's rows of eq. (3) are then J_c q̈ = −J̇_c q̇ − k_d J_c q̇ (k_d = ``damping``,
+        1/s): with k_d = 0 the rigid contact of the paper, which keeps whatever velocity the
+        contact point has, so a contact that has started to slip (a sole yawing on a rung)
+        keeps slipping at that rate in the controller's model and the joints follow it; with
+        k_d > 0 the model brakes the slip at that rate (the velocity form of a Baumgarte
+        stabilisation), which leaves a contact at rest unchanged."""
+        fid = self._frame_id if self._frame_id is not None else self.frame_id(robot)
+        a = robot.frame_drift(fid)
+        if self.damping:
+            a = a + self.damping * robot.frame_velocity(fid, LOCAL)
         return a[self._row_index] if self.dim < 6 else a
 
     # ------------------------------------------------------------- conditions

@@ -251,3 +251,42 @@ def test_separate_conditions_are_fig2s_bounds():
     assert LineContact("left_sole_link", conditions="separate", mu_torsion=0.01)._torsion() == 0.01
     with pytest.raises(ContactConditionError, match="conditions"):
         LineContact("left_sole_link", conditions="cwc")
+
+
+@pytest.mark.parametrize("damping", [0.0, 15.0])
+def test_contact_damping_brakes_the_contact_velocity(talos, damping):
+    """Contact.damping k_d: q̈ meeting the contact's rows J_c q̈ = −J̇_c q̇ − k_d J_c q̇ (here
+    the minimum-norm one) changes the frame's world velocity, by finite differences of the
+    state, at the rate −k_d (linear velocity of its origin and angular velocity); k_d = 0 (the
+    rigid contact) keeps it. For a plane contact (every direction constrained) and a line (the
+    roll about its axis free: the constrained rows in the frame's axes)."""
+    import pinocchio as pin
+    from contacts import PlaneContact
+
+    rng = np.random.default_rng(3)
+    q0 = talos.q_reference()
+    v0 = rng.normal(scale=0.3, size=talos.nv)
+    for contact in (PlaneContact("left_sole_link", damping=damping), LineContact("left_sole_link", damping=damping)):
+        contact.bind(talos)
+        talos.update(q0, v0)
+        J, a0 = contact.jacobian(talos), contact.drift(talos)
+        qdd = -np.linalg.pinv(J) @ a0
+        fid = talos.frame_id("left_sole_link")
+
+        def world_rows(q, v):
+            # the frame's world velocity in the frame's axes at (q0, v0): the constrained rows
+            talos.update(q, v)
+            V = pin.getFrameVelocity(talos.model, talos.data, fid, pin.LOCAL_WORLD_ALIGNED).vector
+            return np.concatenate([R0.T @ V[:3], R0.T @ V[3:]])[list(contact.rows)]
+
+        R0 = talos.frame_placement("left_sole_link").rotation.copy()
+        h = 1e-6
+        before = world_rows(q0, v0)
+        after = world_rows(pin.integrate(talos.model, q0, v0 * h), v0 + qdd * h)
+        rate = (after - before) / h
+        assert np.allclose(rate, -damping * before, atol=1e-4 * (1 + np.abs(before).max() * max(damping, 1.0)))
+
+
+def test_contact_damping_is_checked():
+    with pytest.raises(ContactConditionError, match="damping"):
+        LineContact("left_sole_link", damping=-1.0)

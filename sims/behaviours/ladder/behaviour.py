@@ -193,6 +193,12 @@ class Ladder(ClimbRecording, Behaviour):
         f_min, f_max = 10.0, 1.5 * robot.mass * 9.81
         self.ground_contacts = {s: foot_contact(robot, s, mu=0.7, f_min=f_min, f_max=f_max, name=f"{s}_sole") for s in SIDES}
         ly = {s: robot.foot_geometry[robot.feet[s]].ly for s in SIDES}
+        # a sole that starts to slip on its rung (yaw: the torsion its friction gives depends on a
+        # pressure distribution the controller does not choose) is braked in the contact's rows
+        # (Contact.damping) at the rate the foot's orientation task damps the free foot,
+        # 2√kp (critical damping), instead of kept turning at the rate it reached
+        kp_foot = merged_gains(LADDER_GAINS, p.get("gains"))["foot_orientation"]["kp"]
+        damping = 2.0 * math.sqrt(kp_foot)
         if rung_shape == "round":
             # the line under the sole, shortened: the rung's collision segments give a few points.
             # Its ends' friction pyramids have their vertices on the foot's axes (pyramid_phase
@@ -200,11 +206,13 @@ class Ladder(ClimbRecording, Behaviour):
             # other, along the rung (the yaw couple of one hand's pull), where the full μ holds;
             # faces on the axes would keep 1/√2 of it there.
             self.rung_contacts = {s: LineContact(self.foot_frames[s], ly=p["line_fraction"] * ly[s], mu=mu, f_min=f_min,
-                                                 f_max=f_max, pyramid_phase=math.pi / 4, name=f"{s}_rung_foot").bind(robot)
+                                                 f_max=f_max, pyramid_phase=math.pi / 4, damping=damping,
+                                                 name=f"{s}_rung_foot").bind(robot)
                                   for s in SIDES}
         else:
             self.rung_contacts = {s: PlaneContact(self.foot_frames[s], lx=1.6 * self.ladder.rung_radius, ly=0.85 * ly[s], mu=mu,
-                                                  f_min=f_min, f_max=f_max, name=f"{s}_rung_foot").bind(robot) for s in SIDES}
+                                                  f_min=f_min, f_max=f_max, damping=damping, name=f"{s}_rung_foot").bind(robot)
+                                  for s in SIDES}
         HandContact, hand_kw = {"fixed": (PlaneContact, {"lx": 0.05, "ly": 0.05}), "point": (PointContact, {})}[grasp]
         self.hand_contacts = {s: HandContact(self.hand_frames[s], unilateral=False, grip_force=p["grip_force"],
                                              grip_moment=p["grip_moment"], name=f"{s}_hand", **hand_kw).bind(robot)
