@@ -9,12 +9,13 @@ import os
 import sys
 
 import numpy as np
+import pinocchio as pin
 import pytest
 from scipy.optimize import linprog, minimize_scalar
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-from contacts import LineContact, foot_contact  # noqa: E402
+from contacts import LineContact, PlaneContact, foot_contact  # noqa: E402
 from tasks import ComTask, FrameOrientationTask  # noqa: E402
 from wbc import ClosedFormController, QPController, load_robot  # noqa: E402
 from wbc.exceptions import ContactConditionError  # noqa: E402
@@ -260,9 +261,6 @@ def test_contact_damping_brakes_the_contact_velocity(talos, damping):
     state, at the rate −k_d (linear velocity of its origin and angular velocity); k_d = 0 (the
     rigid contact) keeps it. For a plane contact (every direction constrained) and a line (the
     roll about its axis free: the constrained rows in the frame's axes)."""
-    import pinocchio as pin
-    from contacts import PlaneContact
-
     rng = np.random.default_rng(3)
     q0 = talos.q_reference()
     v0 = rng.normal(scale=0.3, size=talos.nv)
