@@ -63,6 +63,27 @@ def test_force_peak_ratio_is_the_event_peak_over_the_predicted_peak():
     assert r["max_ratio"] == pytest.approx(2.25)
 
 
+def test_force_peak_ratio_mean_counts_a_one_step_spike_by_its_impulse():
+    """At 1 kHz, a one-step 2000 N spike on a 400 N plateau: the raw ratio is 2000/400; the
+    10 ms mean is the spike's impulse (2 N·s, 1600 N above the plateau for 1 ms) spread over
+    10 ms on the plateau, (9·400 + 2000)/10 = 560 N; a force held for 50 ms counts in full.
+    The worst event is named."""
+    t = np.arange(0.0, 2.0, 0.001)
+    pred = np.full_like(t, 400.0)
+    meas = pred.copy()
+    meas[np.argmin(np.abs(t - 1.05))] = 2000.0
+    held = pred.copy()
+    held[(t >= 1.05) & (t < 1.1)] = 700.0
+    active = np.ones_like(t, dtype=bool)
+    r = force_peak_ratios(t, [0.5, 1.0], {"spike": (meas, pred, active), "held": (held, pred, active)}, 0.3,
+                          mean_window_s=0.01, labels=["touchdown left_foot rung 1", "grasp right_hand rung 10"])
+    assert r["spike"]["ratio"] == pytest.approx(5.0)
+    assert r["spike"]["ratio_mean"] == pytest.approx(560.0 / 400.0)
+    assert r["spike"]["event"] == "grasp right_hand rung 10" and r["spike"]["peak_s"] == pytest.approx(1.05)
+    assert r["held"]["ratio_mean"] == pytest.approx(700.0 / 400.0) == pytest.approx(r["held"]["ratio"])
+    assert r["max_ratio_mean"] == pytest.approx(700.0 / 400.0) and r["mean_window_s"] == pytest.approx(0.01)
+
+
 def test_ladder_grid_writes_its_table_json_and_plot_from_cells(tmp_path):
     """The grid's outputs from synthetic cells: a climb, a fall and a refusal."""
     import argparse

@@ -63,36 +63,59 @@ def hand_wrenches(kind: str, raw: np.ndarray, R_frames: np.ndarray, held: np.nda
     return out
 
 
-def force_peak_ratios(t, event_times, series, window_s: float) -> dict:
+def force_peak_ratios(t, event_times, series, window_s: float, mean_window_s: float = 0.01, labels=None) -> dict:
     """Per contact, the measured force peak at the moments contacts are made against the
     largest force the controller predicted for it: ``series[name] = (measured (N,), predicted
     (N,), active (N,) bool)`` magnitudes in N; ``event_times`` the times of every grasp and
-    touch-down (of any limb: a touch-down's impulse reaches the hands through the body). For
-    each event the measured peak of a contact is taken over [t_event, t_event + ``window_s``]
-    while that contact is active; the predicted peak over every step it is active. Returns
-    {name: {"ratio", "measured_peak_n", "predicted_peak_n", "at_s", "events"}} (the event with
-    the largest measured peak; ``events``: how many windows found the contact active) and
-    ``"max_ratio"`` over all contacts."""
+    touch-down (of any limb: a touch-down's impulse reaches the hands through the body), named
+    by ``labels`` (same length) if given. For each event the measured peak of a contact is taken
+    over [t_event, t_event + ``window_s``] while that contact is active; the predicted peak over
+    every step it is active. Returns {name: {"ratio", "measured_peak_n", "predicted_peak_n",
+    "at_s", "peak_s", "event", "events", "ratio_mean", "measured_peak_mean_n"}} (the event
+    with the largest measured peak, the time of that peak; ``events``: how many windows found
+    the contact active) and ``"max_ratio"`` over all contacts.
+
+    ``*_mean``: the same with the measured force averaged over ``mean_window_s`` (centred;
+    the impulse over that time divided by it): a one-step spike of a rigid plant's constraint
+    force (a weld's reaction in the step its solver reshuffles a closed loop's internal forces)
+    counts with the impulse it carries, a force held for longer than the window with its full
+    value; ``"max_ratio_mean"`` over all contacts."""
     t = np.asarray(t, dtype=float)
-    out, worst = {}, None
+    dt = float(np.median(np.diff(t))) if len(t) > 1 else 1.0
+    k = max(1, int(round(mean_window_s / dt))) if dt > 0 else 1
+    kernel = np.full(k, 1.0 / k)
+    out, worst, worst_mean = {}, None, None
     for name, (meas, pred, active) in series.items():
         active = np.asarray(active, dtype=bool)
+        meas = np.asarray(meas, dtype=float)
+        mean = np.convolve(np.where(active, meas, 0.0), kernel, mode="same") if k > 1 else meas
         pred_peak = float(np.max(pred[active])) if np.any(active) else 0.0
-        best, best_t, n = 0.0, None, 0
-        for te in event_times:
+        best, best_t, best_at, best_label, best_mean, n = 0.0, None, None, None, 0.0, 0
+        for j, te in enumerate(event_times):
             sel = (t >= te) & (t <= te + window_s) & active
             if sel.any():
                 n += 1
-                peak = float(np.max(meas[sel]))
+                idx = np.flatnonzero(sel)
+                i = idx[np.argmax(meas[idx])]
+                peak = float(meas[i])
                 if peak > best:
-                    best, best_t = peak, float(te)
+                    best, best_t, best_at = peak, float(te), float(t[i])
+                    best_label = labels[j] if labels is not None else None
+                best_mean = max(best_mean, float(np.max(mean[idx])))
         if n == 0:
             continue
         ratio = best / pred_peak if pred_peak > 0 else None
-        out[name] = {"ratio": ratio, "measured_peak_n": best, "predicted_peak_n": pred_peak, "at_s": best_t, "events": n}
+        ratio_mean = best_mean / pred_peak if pred_peak > 0 else None
+        out[name] = {"ratio": ratio, "measured_peak_n": best, "predicted_peak_n": pred_peak, "at_s": best_t,
+                     "peak_s": best_at, "event": best_label, "events": n,
+                     "ratio_mean": ratio_mean, "measured_peak_mean_n": best_mean}
         if ratio is not None and (worst is None or ratio > worst):
             worst = ratio
+        if ratio_mean is not None and (worst_mean is None or ratio_mean > worst_mean):
+            worst_mean = ratio_mean
     out["max_ratio"] = worst
+    out["max_ratio_mean"] = worst_mean
+    out["mean_window_s"] = k * dt
     return out
 
 
@@ -324,7 +347,8 @@ def contact_force_peak_ratios(beh, log) -> dict:
     """``contact_force_peak_ratio``: per hand and rung foot contact, the measured force peak
     within the ramp-in (plus 0.3 s) after every grasp or touch-down (of any limb), over the
     largest force the controller predicted for that contact (hands: ‖F‖, feet: the normal
-    force)."""
+    force), and the same with the measured force averaged over 10 ms (``*_mean``, see
+    :func:`force_peak_ratios`)."""
     t = log["t"]
     series = {}
     for s in SIDES:
@@ -334,5 +358,6 @@ def contact_force_peak_ratios(beh, log) -> dict:
         name = f"{s}_rung_foot"
         act = log[f"{name}/active"].astype(bool)
         series[name] = (np.where(act, -log[f"{name}/f_meas"][:, 2], 0.0), -log[f"{name}/f_pred"][:, 2], act)
-    events = [e["t"] for e in beh.events if e["event"] in ("grasp", "touchdown")]
-    return force_peak_ratios(t, events, series, beh.params["ramp"] + 0.3)
+    made = [e for e in beh.events if e["event"] in ("grasp", "touchdown")]
+    return force_peak_ratios(t, [e["t"] for e in made], series, beh.params["ramp"] + 0.3,
+                             labels=[f"{e['event']} {e['limb']} rung {e['rung']}" for e in made])
