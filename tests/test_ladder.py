@@ -152,7 +152,7 @@ def test_talos_climbs_one_rung_of_another_ladder(one_rung_other_ladder):
 def test_feet_stay_on_their_rungs(one_rung):
     """Touch-downs land on the rung, the soles do not slide off it and stay loaded (measured in
     the plant; the 1st percentile ignores single-step contact spikes)."""
-    _, m = one_rung
+    beh, m = one_rung
     touchdowns = [e for e in m["events"] if e["event"] == "touchdown"]
     assert len(touchdowns) == 2 and all(e["error_m"] < 0.02 for e in touchdowns)
     for side in ("left", "right"):
@@ -166,6 +166,11 @@ def test_feet_stay_on_their_rungs(one_rung):
         # controller's line is shorter: the plant's CoP leaves it on a few per cent of the steps)
         plant = entry["measured_vs_plant"]
         assert plant["end_friction_use_plant_p99"] < 1.0, (side, plant)
+        # the sole does not turn on its rung: the controller's line (along the sole) stays within
+        # half the rung's radius of the rung's axis at its ends, (l/2) sin(yaw) < r/2 (rigid
+        # contact rows without damping let the right sole turn 57° in this cycle)
+        c_line = beh.rung_contacts[side]
+        assert entry["max_yaw_deg"] < math.degrees(math.asin(beh.ladder.rung_radius / c_line.ly)), (side, entry["max_yaw_deg"])
 
 
 def test_grip_forces_within_their_bounds(one_rung):

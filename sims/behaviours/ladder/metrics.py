@@ -251,12 +251,17 @@ def contact_conditions(beh, log) -> dict:
 def rung_foot_metrics(beh, log, side: str) -> dict:
     """The rung contact of one foot: the minimum (and 1st percentile) over time of its exact
     Fig. 2 margins on the predicted and on the measured forces, over the steps it is fully
-    active; for a line contact also the measured wrench against the plant's own limits."""
+    active, the sole's largest yaw on the rung then (``max_yaw_deg``); for a line contact also
+    the measured wrench against the plant's own limits."""
     t = log["t"]
     c = beh.rung_contacts[side]
     name = f"{side}_rung_foot"
     act = log[f"{name}/active"] & (log[f"{name}/activation"] >= 0.999) & (t >= SETTLE_S)
     entry = {"kind": c.kind, "frame": c.frame, "mu": c.mu, "ly": getattr(c, "ly", None), "steps": int(np.sum(act))}
+    # the sole's yaw on its rung (the frame's x axis from the world's x, about the vertical; the
+    # rung lies along the world's y on every ladder): how far the contact line turned off the rung
+    R = log[f"{name}/rot"][act]
+    entry["max_yaw_deg"] = float(np.degrees(np.max(np.abs(np.arctan2(R[:, 1, 0], R[:, 0, 0]))))) if R.size else None
     for kind in ("pred", "meas"):
         W = log[f"{name}/f_{kind}"][act]
         rows = [c.margins(w[list(c.rows)]) for w in W]
