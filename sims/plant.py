@@ -264,11 +264,10 @@ class _CachedClient:
         return attr
 
 
-def parse_contact_points(points, body: int):
-    """PyBullet ``getContactPoints(bodyA=body)`` tuples → (robot link index (n,), point on the
-    environment (n, 3), normal force (n,), friction force ON the robot (n, 3), total force ON
-    the robot (n, 3)), world frame."""
-    rows = []
+def _append_contact_rows(rows: list, points, body: int) -> None:
+    """Append to ``rows`` one flat tuple per point of ``points`` between ``body`` and another
+    body: (link, sign, point on the environment, normal force, contact normal, the two lateral
+    frictions and their directions)."""
     for pt in points:
         if pt[1] == body and pt[2] != body:
             li, sign, p_env = pt[3], 1.0, pt[6]
@@ -277,9 +276,10 @@ def parse_contact_points(points, body: int):
         else:
             continue
         rows.append((li, sign, *p_env, pt[9], *pt[7], pt[10], *pt[11], pt[12], *pt[13]))
-    if not rows:
-        z = np.zeros((0, 3))
-        return np.zeros(0, dtype=int), z, np.zeros(0), z, z
+
+
+def _contact_row_arrays(rows: list):
+    """The rows of :func:`_append_contact_rows` (at least one) as :func:`parse_contact_points`'s arrays."""
     a = np.array(rows, dtype=float)
     sign = a[:, 1:2]
     fn = a[:, 5]
@@ -288,31 +288,32 @@ def parse_contact_points(points, body: int):
     return a[:, 0].astype(int), a[:, 2:5], sign[:, 0] * fn, fr, total
 
 
+def parse_contact_points(points, body: int):
+    """PyBullet ``getContactPoints(bodyA=body)`` tuples → (robot link index (n,), point on the
+    environment (n, 3), normal force (n,), friction force ON the robot (n, 3), total force ON
+    the robot (n, 3)), world frame."""
+    rows: list = []
+    _append_contact_rows(rows, points, body)
+    if not rows:
+        z = np.zeros((0, 3))
+        return np.zeros(0, dtype=int), z, np.zeros(0), z, z
+    return _contact_row_arrays(rows)
+
+
 def parse_contact_points_many(steps, body: int) -> list:
     """:func:`parse_contact_points` of each of ``steps`` (one ``getContactPoints`` answer a step),
     its arithmetic done once over every step's points: row by row the same operations, so
     the same numbers (a logger's after-the-run pass; one array conversion instead of one a step)."""
-    rows, counts = [], []
+    rows: list = []
+    counts = []
     for points in steps:
         n0 = len(rows)
-        for pt in points:
-            if pt[1] == body and pt[2] != body:
-                li, sign, p_env = pt[3], 1.0, pt[6]
-            elif pt[2] == body and pt[1] != body:  # not expected with bodyA=robot
-                li, sign, p_env = pt[4], -1.0, pt[5]
-            else:
-                continue
-            rows.append((li, sign, *p_env, pt[9], *pt[7], pt[10], *pt[11], pt[12], *pt[13]))
+        _append_contact_rows(rows, points, body)
         counts.append(len(rows) - n0)
     empty = parse_contact_points((), body)
     if not rows:
         return [empty for _ in counts]
-    a = np.array(rows, dtype=float)
-    sign = a[:, 1:2]
-    fn = a[:, 5]
-    fr = sign * (a[:, 9:10] * a[:, 10:13] + a[:, 13:14] * a[:, 14:17])
-    total = sign * (a[:, 6:9] * fn[:, None]) + fr
-    parsed = (a[:, 0].astype(int), a[:, 2:5], sign[:, 0] * fn, fr, total)
+    parsed = _contact_row_arrays(rows)
     out, i = [], 0
     for n in counts:
         out.append(tuple(x[i:i + n] for x in parsed) if n else empty)
